@@ -435,9 +435,9 @@ def _advance_one(p, dt, u, v, w, air_temperature, ox, oy, oz, dx, pos, vel, diam
         spin[p, 2] = 0.5 * omega_z + (spin[p, 2] - 0.5 * omega_z) * keep
 
     touched = 0
-    if prm[P_GROUND] != 0.0 or obstacle_kind.shape[0] > 0:
+    if prm[P_GROUND] != 0.0 or obstacle_kind.shape[0] > 0:  # else ``contact`` may be a one-slot placeholder
         touched = _collide(pos, vel, p, 0.5 * diameter[p], prm, obstacle_kind, obstacle_data, x, y, z)
-    contact[p] = touched
+        contact[p] = touched
 
     age[p] += dt
     if temperature[p] <= prm[P_EXTINCTION_TEMPERATURE] and status[p] == ALIVE:
@@ -714,48 +714,78 @@ def _paper_dims_of(u, v, w):
                      min(v.shape[0] - 1, 1), min(u.shape[1] - 1, 1), min(u.shape[2] - 1, 1)], dtype=np.int64)
 
 
+SORT_BRICK = 16  # cells per side of the bricks embers are sorted by (see ``sort_keys``)
+
+
+def brick_shape(cells):
+    """Cells per side (bx, by, bz) of the sorting bricks of a grid of ``cells``: SORT_BRICK, or the whole axis
+    where it is shorter (2D: bz = 1)."""
+    return tuple(min(SORT_BRICK, int(n)) for n in cells)
+
+
+def sort_key_count(cells):
+    """The keys ``sort_keys`` gives in a grid of ``cells`` are in [0, this)."""
+    bricks = brick_shape(cells)
+    return int(np.prod([-(-int(n) // b) * b for n, b in zip(cells, bricks)]))
+
+
 @nb.njit(parallel=True, cache=True)
-def _cell_keys_kernel(pos, slots, ox, oy, oz, dx, nx, ny, nz, out):
+def _sort_keys_kernel(pos, slots, ox, oy, oz, dx, nx, ny, nz, bx, by, bz, out):
+    nby = (ny + by - 1) // by
+    nbz = (nz + bz - 1) // bz
     for q in nb.prange(slots.shape[0]):
         p = slots[q]
-        key = 0
-        for axis, origin, n in ((0, ox, nx), (1, oy, ny), (2, oz, nz)):
-            g = (pos[p, axis] - origin) / dx
-            if not g > 0.0:  # also NaN
-                g = 0.0
-            g = min(g, n - 1.0)
-            key = key * n + int(g)
-        out[q] = key
+        i = _clamped_cell(pos[p, 0], ox, dx, nx)
+        j = _clamped_cell(pos[p, 1], oy, dx, ny)
+        k = _clamped_cell(pos[p, 2], oz, dx, nz)
+        brick = ((i // bx) * nby + j // by) * nbz + k // bz
+        out[q] = brick * (bx * by * bz) + ((i % bx) * by + j % by) * bz + k % bz
 
 
-def cell_keys(position, slots, *, origin, dx, cells):
-    """Row-major cell index (i ny + j) nz + k (int64) of the embers ``position[slots]`` in a grid of ``cells``,
-    clamped into it (NaN to the first cell): the order :meth:`EmberSolver._compact` sorts by."""
+@nb.njit(inline="always", cache=True)
+def _clamped_cell(x, origin, dx, n):
+    g = (x - origin) / dx
+    if not g > 0.0:  # also NaN
+        g = 0.0
+    return int(min(g, n - 1.0))
+
+
+def sort_keys(position, slots, *, origin, dx, cells):
+    """The key (int64) :meth:`EmberSolver._compact` sorts the embers ``position[slots]`` by in a grid of
+    ``cells`` (positions clamped into it, NaN to the first cell): bricks of SORT_BRICK^3 cells in row-major
+    order, and the cells row-major within each brick.
+
+    Neighbouring embers then read neighbouring air samples. Bricks rather than plain row-major cells keep
+    that true as the embers move: a run of embers from one row of cells, sheared apart, soon reads whole
+    planes of the grid (the step cost rose 70 % in 200 steps in ``benchmarks/embers.py``'s swirl), while a
+    brick's embers spread into its neighbours only (no measurable rise in 200 steps)."""
+    bx, by, bz = brick_shape(cells)
     out = np.empty(slots.shape[0], dtype=np.int64)
-    _cell_keys_kernel(position, np.ascontiguousarray(slots, dtype=np.int64), float(origin[0]), float(origin[1]),
-                      float(origin[2]), float(dx), int(cells[0]), int(cells[1]), int(cells[2]), out)
+    _sort_keys_kernel(position, np.ascontiguousarray(slots, dtype=np.int64), float(origin[0]), float(origin[1]),
+                      float(origin[2]), float(dx), int(cells[0]), int(cells[1]), int(cells[2]), bx, by, bz, out)
     return out
 
 
 @nb.njit(parallel=True, cache=True)
-def _gather_rows(array, order, scratch):
+def _gather_rows(array, order, out):
     columns = array.shape[1]
     for q in nb.prange(order.shape[0]):
         row = order[q]
         for c in range(columns):
-            scratch[q, c] = array[row, c]
-    for q in nb.prange(order.shape[0]):
-        for c in range(columns):
-            array[q, c] = scratch[q, c]
+            out[q, c] = array[row, c]
 
 
-def gather_in_place(array, order, scratch):
-    """``array[:len(order)] = array[order]`` (rows) in two parallel passes through ``scratch`` (flat, at
-    least as large as the rows taken)."""
+def gathered(array, order):
+    """A new array shaped like ``array`` whose first ``len(order)`` rows are ``array[order]`` (the rest left
+    unset): one parallel pass, reading in ``order`` and writing in sequence."""
+    out = np.empty_like(array)
     rows = order.shape[0]
-    flat = array.reshape(array.shape[0], -1)
-    room = scratch.view(array.dtype)[:rows * flat.shape[1]].reshape(rows, flat.shape[1])
-    _gather_rows(flat, order, room)
+    if rows < PARALLEL_MIN:
+        np.take(array, order, axis=0, out=out[:rows])
+    else:
+        _gather_rows(array.reshape(array.shape[0], -1), np.ascontiguousarray(order, dtype=np.int64),
+                     out.reshape(out.shape[0], -1))
+    return out
 
 
 def is_paper_model(parameters, obstacle_kind):
@@ -795,8 +825,10 @@ def advance_embers(*, u, v, w, origin, dx, position, velocity, diameter, birth_d
     ``u, v, w`` staggered air velocity (m/s, see ``kernels.staggered``); ``position``/``velocity``/``spin``/
     ``turbulence`` (N, 3) float64 in m, m/s, rad/s, m/s; ``diameter``/``birth_diameter`` (N,) m (volume-
     equivalent sphere); ``temperature`` (N,) K; ``age`` (N,) s; ``ids`` (N,) uint64; ``status``/``contact``
-    (N,) int8; ``parameters`` from :func:`pack_parameters`; obstacles from :func:`obstacle_arrays`.
-    ``dt`` (s) for all, or ``dt_each`` (stop - start,) for per-ember steps (newborns). Returns the number
+    (N,) int8; ``parameters`` from :func:`pack_parameters`; obstacles from :func:`obstacle_arrays`. Arrays of
+    options that are off are never touched: ``spin`` (no rotation), ``turbulence`` (no dispersion) and
+    ``contact`` (no ground, no obstacles) may then be one-row placeholders, and ``birth_diameter`` may be
+    ``diameter`` itself (no burning: the diameter never changes). ``dt`` (s) for all, or ``dt_each`` (stop - start,) for per-ember steps (newborns). Returns the number
     of contacts. ``air_temperature`` a cell-centred K field (used by physical cooling when flagged).
 
     The paper model (:func:`is_paper_model`) runs its own branch-free kernel unless ``general`` is set.

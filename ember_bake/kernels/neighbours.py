@@ -23,6 +23,7 @@ import numpy as np
 # particles spread far apart the cells grow (a larger cell is still correct, only slower).
 CELLS_PER_PARTICLE = 8
 MIN_CELL_BUDGET = 4096
+COUNTING_SORT_CELLS = 8  # stable_order_by_cell counts into cells up to this many per item, else argsort
 
 
 @dataclass(frozen=True)
@@ -222,3 +223,16 @@ def brute_force_lists(*, positions: np.ndarray, radius: float):
         out.append(near)
         offsets.append(offsets[-1] + near.size)
     return np.asarray(offsets, dtype=np.int64), (np.concatenate(out) if out else np.zeros(0, np.int64))
+
+
+def stable_order_by_cell(cell_of: np.ndarray, cell_count: int) -> np.ndarray:
+    """The permutation (int64) that sorts ``cell_of`` (int64 cell indices in [0, cell_count)) stably: the same
+    as ``np.argsort(cell_of, kind="stable")``. A counting sort, O(N + cells), when the cells are no more
+    than ``COUNTING_SORT_CELLS`` per item (its cell table would otherwise outweigh the items), else argsort."""
+    cell_of = np.ascontiguousarray(cell_of, dtype=np.int64)
+    if cell_count > COUNTING_SORT_CELLS * max(cell_of.shape[0], 1):
+        return np.argsort(cell_of, kind="stable")
+    cell_start = np.empty(int(cell_count) + 1, dtype=np.int64)
+    order = np.empty(cell_of.shape[0], dtype=np.int64)
+    _counting_sort(cell_of, int(cell_count), cell_start, order)
+    return order

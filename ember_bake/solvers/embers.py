@@ -1,8 +1,9 @@
 """The ember solver: births in continuous time, one fused kernel pass per step, compaction and cell sorting.
 
 Embers are stored structure-of-arrays in slots ``0:count`` of growable arrays. A dead ember keeps its slot
-(status != ALIVE, skipped by the kernel) until the next compaction, which also sorts the live ones by grid
-cell so that the air samples of neighbouring embers share cache lines (shared/FACTS.md: 3x faster).
+(status != ALIVE, skipped by the kernel) until the next compaction, which also sorts the live ones by bricks
+of grid cells (``kernels.embers.sort_keys``) so that the air samples of neighbouring embers share cache lines
+(shared/FACTS.md: 3x faster).
 Every ember evolves independently of the others, so order and compaction never change a result, and a
 resumed bake is bit-for-bit the uninterrupted one.
 
@@ -20,6 +21,7 @@ import numpy as np
 
 from ember_bake.kernels import ember_births, ember_color
 from ember_bake.kernels import embers as kernels
+from ember_bake.kernels.neighbours import stable_order_by_cell
 
 EMBER_STREAM = 0x454D4252  # "EMBR": this solver's stream in SeedSequence([seed, STREAM, ...])
 BIRTH_BLOCK = 1.0  # s of continuous time per block of births
@@ -91,6 +93,7 @@ class EmberSolver:
             seed=self.seed, **physics)
         self._convect_to_air_requested = bool(physics.get("convect_to_air", False))
         self.obstacle_kind, self.obstacle_data = kernels.obstacle_arrays(obstacles)
+        self._placeholders, self._aliases = self._unused_arrays(burning=bool(physics.get("burning", False)))
         self.diameter = kernels.volume_equivalent_diameter(shape, diameter, self.aspect_ratio)
         self.birth_rate = float(birth_rate)
         self.birth_start = float(birth_start)
@@ -278,6 +281,11 @@ class EmberSolver:
         out["total_born"] = float(totals["born"])
         return out
 
+    @property
+    def nbytes(self) -> int:
+        """Bytes held for the embers' state (every slot of the arrays, aliases counted once)."""
+        return sum(self._arrays[name].nbytes for name in _ALL_ARRAYS if name not in self._aliases)
+
     def alive_count(self) -> int:
         return int(np.count_nonzero(self._arrays["status"][:self.count] == kernels.ALIVE))
 
@@ -286,7 +294,11 @@ class EmberSolver:
         self._compact(sort=False)
         state = {"time": float(self.time), "step_index": int(self.step_index), "count": int(self.count)}
         for name in _ALL_ARRAYS:
-            state[f"ember_{name}"] = self._arrays[name][:self.count].copy()
+            if name in self._placeholders:  # the same keys for every model: unused arrays are zeros
+                array = self._arrays[name]
+                state[f"ember_{name}"] = np.zeros((self.count,) + array.shape[1:], dtype=array.dtype)
+            else:
+                state[f"ember_{name}"] = self._arrays[name][:self.count].copy()
         for name, value in self._current_totals().items():
             state[f"total_{name}"] = int(value)
         return state
@@ -297,7 +309,7 @@ class EmberSolver:
         count = int(state["count"])
         self._allocate(max(1024, count))
         self.count = count
-        for name in _ALL_ARRAYS:
+        for name in self._stored():
             self._arrays[name][:count] = np.asarray(state[f"ember_{name}"])
         for name in self._totals:
             self._totals[name] = int(state[f"total_{name}"])
@@ -324,68 +336,75 @@ class EmberSolver:
     def _views(self):
         return {name: self._arrays[name] for name in _ALL_ARRAYS}
 
+    def _unused_arrays(self, *, burning):
+        """What this scene's model never reads ("model only what the scene requires"): the per-ember arrays
+        kept as one-row placeholders (spin without rotation, turbulence without dispersion, contact without
+        ground or obstacles: the kernels never touch them then) and the aliases (birth_diameter is the
+        diameter itself without burning, which alone changes a diameter). Neither is stored nor sorted."""
+        placeholders = set()
+        if not self.rotation:
+            placeholders.add("spin")
+        if not self.dispersion:
+            placeholders.add("turbulence")
+        if not (self.ground or self.obstacle_kind.shape[0]):
+            placeholders.add("contact")
+        aliases = {} if burning else {"birth_diameter": "diameter"}
+        return frozenset(placeholders), aliases
+
+    def _stored(self):
+        """Names of the arrays held per ember (one slot each), the ones compaction permutes."""
+        return [name for name in _ALL_ARRAYS if name not in self._placeholders and name not in self._aliases]
+
     def _allocate(self, capacity):
         capacity = int(capacity)
         old = self._arrays
         new = {}
-        for name in _VECTOR_ARRAYS:
-            new[name] = np.zeros((capacity, 3), dtype=np.float64)
-        for name in _SCALAR_ARRAYS:
-            new[name] = np.zeros(capacity, dtype=np.float64)
-        new["ids"] = np.zeros(capacity, dtype=np.uint64)
-        new["status"] = np.zeros(capacity, dtype=np.int8)
-        new["contact"] = np.zeros(capacity, dtype=np.int8)
-        for name, array in old.items():
-            new[name][:self.count] = array[:self.count]
+        for name in _ALL_ARRAYS:
+            rows = 1 if name in self._placeholders else capacity
+            if name in _VECTOR_ARRAYS:
+                new[name] = np.zeros((rows, 3), dtype=np.float64)
+            elif name in _SCALAR_ARRAYS:
+                new[name] = np.zeros(rows, dtype=np.float64)
+            else:
+                new[name] = np.zeros(rows, dtype=np.uint64 if name == "ids" else np.int8)
+        for name in self._stored():
+            if name in old:
+                new[name][:self.count] = old[name][:self.count]
+        for name, target in self._aliases.items():
+            new[name] = new[target]
         self._arrays = new
         self._capacity = capacity
 
     def _current_totals(self):
         totals = dict(self._totals)
         status = self._arrays["status"][:self.count]
-        counts = np.bincount(status.astype(np.int64), minlength=4)
         for code, name in _STATUS_NAMES.items():
-            totals[name] += int(counts[code])
+            totals[name] += int(np.count_nonzero(status == code))
         return totals
 
     def _compact(self, sort):
-        """Drop dead slots (adding them to the totals) and, with ``sort``, order the live ones by grid cell."""
+        """Drop dead slots (adding them to the totals) and, with ``sort``, order the live ones by brick and cell."""
         n = self.count
         status = self._arrays["status"][:n]
-        counts = np.bincount(status.astype(np.int64), minlength=4)
         for code, name in _STATUS_NAMES.items():
-            self._totals[name] += int(counts[code])
+            self._totals[name] += int(np.count_nonzero(status == code))
         keep = np.flatnonzero(status == kernels.ALIVE)
         if sort and keep.size > 1:
-            keep = keep[np.argsort(self._cell_keys(keep), kind="stable")]
+            air = self.air
+            cells = self._cells()
+            keys = kernels.sort_keys(self._arrays["position"], keep, origin=air.origin, dx=air.dx, cells=cells)
+            keep = keep[stable_order_by_cell(keys, kernels.sort_key_count(cells))]
         elif keep.size == n:
             return
-        if keep.size >= kernels.PARALLEL_MIN:
-            scratch = np.empty(keep.size * 3 * 8, dtype=np.uint8)  # the widest rows: (N, 3) float64
-            for name in _ALL_ARRAYS:
-                kernels.gather_in_place(self._arrays[name], keep, scratch)
-        else:
-            for name in _ALL_ARRAYS:
-                array = self._arrays[name]
-                array[:keep.size] = array[keep]
+        for name in self._stored():
+            self._arrays[name] = kernels.gathered(self._arrays[name], keep)
+        for name, target in self._aliases.items():
+            self._arrays[name] = self._arrays[target]
         self.count = int(keep.size)
 
     def _cells(self):
         air = self.air
         return air.v.shape[0], air.u.shape[1], air.u.shape[2]
-
-    def _cell_keys(self, slots):
-        air = self.air
-        if slots.size < kernels.PARALLEL_MIN:
-            nx, ny, nz = self._cells()
-            index = np.floor((self._arrays["position"][slots] - np.asarray(air.origin, dtype=np.float64))
-                             / float(air.dx))
-            index = np.nan_to_num(index, nan=0.0, posinf=float(1 << 40), neginf=0.0).astype(np.int64)
-            i = np.clip(index[:, 0], 0, nx - 1)
-            j = np.clip(index[:, 1], 0, ny - 1)
-            k = np.clip(index[:, 2], 0, nz - 1)
-            return (i * ny + j) * nz + k
-        return kernels.cell_keys(self._arrays["position"], slots, origin=air.origin, dx=air.dx, cells=self._cells())
 
     def _append(self, births):
         """Put newborns in free slots at the end; returns the first new slot. Beyond max_count: dropped."""
@@ -413,16 +432,16 @@ class EmberSolver:
         a["birth_diameter"][first:stop] = births["diameter"]
         a["temperature"][first:stop] = births["temperature"]
         a["age"][first:stop] = 0.0
-        a["spin"][first:stop] = births["spin"]
+        if self.rotation:
+            a["spin"][first:stop] = births["spin"]
         if self.dispersion:
             a["turbulence"][first:stop] = kernels.stationary_turbulence(
                 seed=self.seed, ids=births["ids"], velocity=self.parameters[kernels.P_DISPERSION_VELOCITY],
                 dimension=self.dimension)
-        else:
-            a["turbulence"][first:stop] = 0.0
         a["ids"][first:stop] = births["ids"]
         a["status"][first:stop] = kernels.ALIVE
-        a["contact"][first:stop] = 0
+        if "contact" not in self._placeholders:
+            a["contact"][first:stop] = 0
         self.count = stop
         return first
 

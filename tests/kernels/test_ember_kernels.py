@@ -230,17 +230,27 @@ def test_paper_kernel_is_the_same_on_one_and_two_threads():
         np.testing.assert_array_equal(results[0][name], results[1][name], err_msg=name)
 
 
-def test_cell_keys_and_gather():
+@pytest.mark.parametrize("cells", [(40, 36, 20), (8, 6, 4), (40, 36, 1)])
+def test_sort_keys_and_gather(cells):
+    """Keys: bricks of SORT_BRICK^3 cells row-major, cells row-major within a brick, in [0, sort_key_count)."""
     rng = np.random.default_rng(3)
-    position = rng.uniform(-0.5, 2.5, size=(6000, 3))
+    position = rng.uniform(-0.5, np.array(cells) * 0.25 + 0.5, size=(6000, 3))
     position[7] = np.nan
     slots = np.flatnonzero(rng.random(6000) < 0.8)
-    keys = K.cell_keys(position, slots, origin=(0.0, 0.0, 0.0), dx=0.25, cells=(8, 6, 4))
-    index = np.clip(np.floor(np.nan_to_num(position[slots], nan=0.0) / 0.25).astype(np.int64), 0, [7, 5, 3])
-    np.testing.assert_array_equal(keys, (index[:, 0] * 6 + index[:, 1]) * 4 + index[:, 2])
+    keys = K.sort_keys(position, slots, origin=(0.0, 0.0, 0.0), dx=0.25, cells=cells)
+    index = np.clip(np.floor(np.nan_to_num(position[slots], nan=0.0) / 0.25).astype(np.int64), 0,
+                    np.array(cells) - 1)
+    b = np.minimum(K.SORT_BRICK, cells)
+    bricks = -(-np.array(cells) // b)
+    brick = (index[:, 0] // b[0] * bricks[1] + index[:, 1] // b[1]) * bricks[2] + index[:, 2] // b[2]
+    local = ((index[:, 0] % b[0]) * b[1] + index[:, 1] % b[1]) * b[2] + index[:, 2] % b[2]
+    np.testing.assert_array_equal(keys, brick * b.prod() + local)
+    assert 0 <= keys.min() and keys.max() < K.sort_key_count(cells)
+    assert len(np.unique(keys)) > 0.5 * min(len(slots), np.prod(cells))  # distinct cells, distinct keys
     order = slots[np.argsort(keys, kind="stable")]
     arrays = (position.copy(), rng.random(6000), np.arange(6000, dtype=np.uint64), (np.arange(6000) % 3).astype(np.int8))
     for array in arrays:
-        expected = array[order]
-        K.gather_in_place(array, order, np.empty(order.size * 24, dtype=np.uint8))
-        np.testing.assert_array_equal(array[:order.size], expected)
+        for rows in (order, order[:100]):  # the parallel kernel and the small-count path
+            out = K.gathered(array, rows)
+            assert out.shape == array.shape and out.dtype == array.dtype
+            np.testing.assert_array_equal(out[:rows.size], array[rows])

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from ember_bake.kernels.neighbours import brute_force_lists, build_cell_grid, neighbour_lists
+from ember_bake.kernels.neighbours import brute_force_lists, build_cell_grid, neighbour_lists, stable_order_by_cell
 
 
 def _random_points(seed, n, dimension, spread=1.0):
@@ -56,3 +56,12 @@ def test_empty_and_single():
     assert offsets.tolist() == [0] and neighbours.size == 0
     offsets, neighbours = neighbour_lists(positions=np.zeros((1, 3)), radius=0.1)
     assert offsets.tolist() == [0, 0]
+
+
+@pytest.mark.parametrize("cell_count", [1, 50, 10**9])  # one cell, the counting sort, the argsort fallback
+def test_stable_order_by_cell_is_numpy_stable_argsort(cell_count):
+    rng = np.random.default_rng(3)
+    cells = rng.integers(0, min(cell_count, 40), size=1000)  # many ties: stability matters
+    order = stable_order_by_cell(cells, cell_count)
+    assert order.dtype == np.int64
+    np.testing.assert_array_equal(order, np.argsort(cells, kind="stable"))

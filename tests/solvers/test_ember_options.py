@@ -230,3 +230,30 @@ def test_shapes_reach_the_haider_levenspiel_terminal_speed(shape, aspect):
     assert -points["velocities"][0, 1] == pytest.approx(v_t, rel=0.005)
     assert v_t < terminal_speed(sphere_cd, d_v)  # flakes and twigs fall slower than a sphere of their volume
     assert points["widths"][0] == pytest.approx(d_v)
+
+
+def test_storage_holds_only_what_the_model_uses():
+    """The paper model stores position, velocity (24 B each), diameter, temperature, age, id (8 B each) and a
+    status byte per ember; rotation, dispersion, collisions and burning add spin and turbulence (24 B each),
+    a contact byte and the birth diameter (8 B) - and then behave as before (a short bake with all of them)."""
+    explicit = [{"position": (0.1 * i, 1.0, 0.0)} for i in range(3000)]
+    paper = EmberSolver(air=uniform_air(), explicit=explicit, max_count=4000)
+    everything = EmberSolver(air=uniform_air((1.0, 0.0, 0.0)), explicit=explicit, max_count=4000, rotation=True,
+                             dispersion_velocity=0.3, ground=True, burning=True)
+    for solver in (paper, everything):
+        solver.step(1e-3)
+    capacity = paper._capacity  # noqa: SLF001 - slots, not embers
+    assert paper.nbytes == capacity * (2 * 24 + 4 * 8 + 1) + 2 * 24 + 1  # the placeholders: one row each
+    assert everything.nbytes == everything._capacity * (4 * 24 + 5 * 8 + 2)  # noqa: SLF001
+    for solver in (paper, everything):
+        for _ in range(200):
+            solver.step(1e-3)
+        state = solver.state()
+        assert {k: v.shape[0] for k, v in state.items() if k.startswith("ember_")} == {
+            f"ember_{name}": 3000 for name in ("position", "velocity", "spin", "turbulence", "diameter",
+                                                "birth_diameter", "temperature", "age", "ids", "status", "contact")}
+    assert np.all(paper.state()["ember_spin"] == 0.0)
+    assert np.all(paper.state()["ember_birth_diameter"] == paper.state()["ember_diameter"])
+    burnt = everything.state()
+    assert np.all(burnt["ember_diameter"] < burnt["ember_birth_diameter"])  # burning shrinks; birth kept
+    assert np.all(np.abs(burnt["ember_turbulence"]).sum(axis=1) > 0.0)
