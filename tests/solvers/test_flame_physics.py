@@ -98,8 +98,33 @@ def test_flame_in_still_air_is_upright(burners_3d):
         assert abs(result["tilt"]) < 5.0, (q, result)
 
 
-def test_flame_leans_further_in_a_stronger_side_wind(burners_3d):
-    """Measured here (30 kW): 1 deg in still air, 63 deg at 1 m/s, 74 deg at 2 m/s."""
+def wind_tilts(q_watts: float, diameter: float, wind: float, heat_of_combustion: float = 1.5e7,
+               air_density: float = 1.2) -> tuple[float, float]:
+    """Flame tilt from vertical (deg) of a pool fire in a wind (m/s) by two pool-fire correlations, both with
+    u* = u / (g m'' D / rho)^(1/3) and the fuel mass flux m'' = Q / (dH_c pi D^2 / 4) (kg/(m^2 s)):
+    AGA (1974): cos(theta) = 1 for u* <= 1, else 1 / sqrt(u*); Thomas (1963): cos(theta) = 0.7 u*^-0.49.
+    (Both as quoted in the SFPE Handbook; AGA takes the fuel vapour's density, which the model does not know:
+    the air's is used.)"""
+    mass_flux = q_watts / (heat_of_combustion * math.pi * diameter ** 2 / 4.0)
+    u_star = wind / (9.81 * mass_flux * diameter / air_density) ** (1.0 / 3.0)
+    aga = 0.0 if u_star <= 1.0 else math.degrees(math.acos(u_star ** -0.5))
+    thomas = math.degrees(math.acos(min(1.0, 0.7 * u_star ** -0.49)))
+    return aga, thomas
+
+
+def test_wind_tilt_correlations_by_hand():
+    # 30 kW, D = 0.3 m, dH_c = 15 MJ/kg: m'' = 0.0283 kg/(m^2 s), velocity scale 0.411 m/s
+    aga, thomas = wind_tilts(30e3, 0.3, 1.0)
+    assert aga == pytest.approx(50.1, abs=0.1) and thomas == pytest.approx(63.1, abs=0.1)
+    assert wind_tilts(30e3, 0.3, 0.2) == (0.0, pytest.approx(5.0, abs=0.1))  # u* = 0.49: AGA upright
+
+
+def test_flame_leans_in_a_side_wind_as_pool_fires_do(burners_3d):
+    """Measured here (30 kW): 1 deg in still air, 63 deg at 1 m/s, 74 deg at 2 m/s; AGA 50 and 63 deg, Thomas
+    63 and 71 deg. The tilt must grow with the wind and stay within 10 deg of the two correlations' range."""
     tilts = [burners_3d[30e3]["tilt"]] + [burner(30e3, wind=wind)["tilt"] for wind in (1.0, 2.0)]
     assert abs(tilts[0]) < 5.0, tilts
-    assert 20.0 < tilts[1] < tilts[2] - 3.0 < 85.0, tilts
+    assert tilts[1] < tilts[2] - 3.0, tilts
+    for wind, tilt in zip((1.0, 2.0), tilts[1:]):
+        aga, thomas = wind_tilts(30e3, 0.3, wind)
+        assert min(aga, thomas) - 10.0 < tilt < max(aga, thomas) + 10.0, (wind, tilt, aga, thomas)
