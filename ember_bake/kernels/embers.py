@@ -33,7 +33,7 @@ import math
 import numba as nb
 import numpy as np
 from llvmlite import ir
-from numba.core import cgutils, types
+from numba.core import types
 from numba.extending import intrinsic
 
 from ember_bake.kernels.staggered import sample_trilinear, sample_velocity
@@ -110,6 +110,82 @@ P_SEED = 43  # for the counter-based dispersion noise (integer held exactly in a
 PARAMETER_COUNT = 44
 
 
+# ---------------------------------------------------------------------------------------- Re^0.687, fast
+# Schiller-Naumann's Re^0.687 is the single most expensive operation of an ember step: libm's pow is ~35
+# cycles. With x = 2^e m (m in [1, 2)) and m in the POWER_INTERVALS-th interval around its centre c,
+#     x^p = 2^(p e) c^p (1 + s)^p,   s = (m - c) / c,  |s| < 1 / (2 POWER_INTERVALS),
+# the two factors from tables and (1 + s)^p by its binomial series to s^8 (first dropped term < 1e-18).
+# Tables from long-double arithmetic; the result is within 3 ulp of the correctly rounded value
+# (tests/kernels/test_ember_kernels.py) at 2.5x the speed.
+SCHILLER_NAUMANN_EXPONENT = 0.687
+POWER_INTERVALS_BITS = 6
+POWER_INTERVALS = 1 << POWER_INTERVALS_BITS
+
+
+def _power_tables(exponent):
+    long = np.longdouble
+    p = long(exponent)
+    centres = [long(1) + (long(j) + long(0.5)) / long(POWER_INTERVALS) for j in range(POWER_INTERVALS)]
+    centre_power = np.array([np.power(c, p) for c in centres]).astype(np.float64)
+    inverse_centre = np.array([long(1) / c for c in centres]).astype(np.float64)
+    # every biased exponent a float64 has (0 and subnormals read as 2^-1023 m, harmless: they give x^p < 1e-210)
+    binade_power = np.array([np.power(long(2), p * long(e)) for e in range(-1023, 1025)]).astype(np.float64)
+    series = [long(1)]
+    for k in range(1, 9):
+        series.append(series[-1] * (p - long(k - 1)) / long(k))
+    return (centre_power, inverse_centre, np.array(centres).astype(np.float64), binade_power,
+            np.array(series).astype(np.float64))
+
+
+(_POWER_CENTRE_POWER, _POWER_INVERSE_CENTRE, _POWER_CENTRE, _POWER_BINADE,
+ _POWER_SERIES) = _power_tables(SCHILLER_NAUMANN_EXPONENT)
+
+
+@intrinsic
+def _float_bits(typingctx, value):
+    """The IEEE-754 bits of a float64, as an int64."""
+    if not (isinstance(value, types.Float) and value.bitwidth == 64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+
+    return types.int64(types.float64), codegen
+
+
+@intrinsic
+def _bits_float(typingctx, bits):
+    """The float64 whose IEEE-754 bits are ``bits`` (int64)."""
+    if not (isinstance(bits, types.Integer) and bits.bitwidth == 64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+
+    return types.float64(bits), codegen
+
+
+@nb.njit(inline="always", cache=True, fastmath={"contract"})
+def schiller_naumann_power(reynolds):
+    """Re^0.687 (dimensionless) for a finite Re >= 0, within 3 ulp (see the tables above); 0 gives < 1e-210."""
+    bits = _float_bits(reynolds)
+    binade = (bits >> 52) & 0x7FF  # biased exponent, 0..2046 for finite values
+    interval = (bits >> (52 - POWER_INTERVALS_BITS)) & (POWER_INTERVALS - 1)
+    mantissa = _bits_float((bits & 0x000FFFFFFFFFFFFF) | 0x3FF0000000000000)
+    s = (mantissa - _POWER_CENTRE[interval]) * _POWER_INVERSE_CENTRE[interval]
+    c = _POWER_SERIES
+    tail = c[8]
+    tail = tail * s + c[7]
+    tail = tail * s + c[6]
+    tail = tail * s + c[5]
+    tail = tail * s + c[4]
+    tail = tail * s + c[3]
+    tail = tail * s + c[2]
+    tail = (tail * s + c[1]) * s  # (1 + s)^p - 1
+    centre = _POWER_CENTRE_POWER[interval]
+    return _POWER_BINADE[binade] * (centre + centre * tail)
+
+
 @nb.njit(cache=True)
 def drag_factor(reynolds, shape, hl_a, hl_b, hl_c, hl_d):
     """G(Re) = C_d Re / 24 (dimensionless), finite and >= 1 at Re = 0.
@@ -119,7 +195,7 @@ def drag_factor(reynolds, shape, hl_a, hl_b, hl_c, hl_d):
     """
     if shape == SHAPE_SPHERE:
         if reynolds <= 1000.0:
-            return 1.0 + 0.15 * reynolds ** 0.687
+            return 1.0 + 0.15 * schiller_naumann_power(reynolds)
         return 0.44 * reynolds / 24.0
     return 1.0 + hl_a * reynolds ** hl_b + hl_c * reynolds * reynolds / (24.0 * (reynolds + hl_d))
 
@@ -487,30 +563,9 @@ def _advance_range(u, v, w, air_temperature, ox, oy, oz, dx, pos, vel, diameter,
 # a few ulps per step (tests/kernels/test_ember_kernels.py compares the two). Each ember is still a pure
 # function of its own state, so thread count, order and resume never change a result.
 
-PREFETCH_AHEAD = 8  # embers between a prefetch and its use
 PARALLEL_MIN = 4096  # fewer embers than this are advanced on one thread
 _PAPER_FASTMATH = {"contract", "arcp"}  # FMA contraction and reciprocal multiplication only: no reordering,
 # no NaN/inf assumptions, so the result is a fixed function of the inputs on every thread and every run.
-
-
-@intrinsic
-def _prefetch(typingctx, array, index):
-    """Hint the cache to fetch ``array[index]`` (1-D, uint64 index; llvm.prefetch, read, high locality)."""
-    if not (isinstance(array, types.Array) and array.ndim == 1 and isinstance(index, types.Integer)):
-        return None
-
-    def codegen(context, builder, signature, args):
-        array_type = signature.args[0]
-        view = context.make_array(array_type)(context, builder, args[0])
-        pointer = cgutils.get_item_pointer(context, builder, array_type, view, [args[1]], wraparound=False)
-        byte_pointer = builder.bitcast(pointer, ir.IntType(8).as_pointer())
-        i32 = ir.IntType(32)
-        function_type = ir.FunctionType(ir.VoidType(), [byte_pointer.type, i32, i32, i32])
-        function = cgutils.get_or_insert_function(builder.module, function_type, "llvm.prefetch.p0")
-        builder.call(function, [byte_pointer, i32(0), i32(3), i32(1)])
-        return context.get_dummy_value()
-
-    return types.void(array, index), codegen
 
 
 @nb.njit(inline="always", cache=True, fastmath=_PAPER_FASTMATH)
@@ -575,37 +630,6 @@ def _paper_air(uf, vf, wf, dims, x, y, z, ox, oy, oz, inv_dx):
 
 
 @nb.njit(inline="always", cache=True, fastmath=_PAPER_FASTMATH)
-def _paper_prefetch(uf, vf, wf, dims, x, y, z, ox, oy, oz, inv_dx):
-    """Ask for the cache lines :func:`_paper_air` will read at (x, y, z): the four (i, j) rows of each field
-    (k and k + 1 share a line but one time in eight). Sparse embers in a fine grid miss the cache on every
-    sample; issued a few embers ahead, the misses overlap instead of stalling one after the other."""
-    gx = (x - ox) * inv_dx
-    gy = (y - oy) * inv_dx
-    gz = (z - oz) * inv_dx
-    ixf, _ = _axis(gx, dims[0])
-    ixc, _ = _axis(gx - 0.5, dims[1])
-    iyf, _ = _axis(gy, dims[2])
-    iyc, _ = _axis(gy - 0.5, dims[3])
-    izf, _ = _axis(gz, dims[4])
-    izc, _ = _axis(gz - 0.5, dims[5])
-    u_i, u_j, v_i, v_j, w_i, w_j = dims[6], dims[7], dims[8], dims[9], dims[10], dims[11]
-    bu = np.uint64(ixf * u_i + iyc * u_j + izc)
-    bv = np.uint64(ixc * v_i + iyf * v_j + izc)
-    bw = np.uint64(ixc * w_i + iyc * w_j + izf)
-    # Rows beyond the end (the clamped last sample) would only be hints to addresses past the field: the
-    # prefetch never faults, but keep them inside by clamping to the last element.
-    last_u = np.uint64(uf.shape[0] - 1)
-    last_v = np.uint64(vf.shape[0] - 1)
-    last_w = np.uint64(wf.shape[0] - 1)
-    for base, si, sj, f, last in ((bu, u_i, u_j, uf, last_u), (bv, v_i, v_j, vf, last_v),
-                                  (bw, w_i, w_j, wf, last_w)):
-        _prefetch(f, base)
-        _prefetch(f, min(base + np.uint64(sj), last))
-        _prefetch(f, min(base + np.uint64(si), last))
-        _prefetch(f, min(base + np.uint64(si + sj), last))
-
-
-@nb.njit(inline="always", cache=True, fastmath=_PAPER_FASTMATH)
 def _paper_rate(ax, ay, az, ux, uy, uz, d, reynolds_per_slip_diameter, rate_per_g_over_d2):
     """1/tau (1/s) with Schiller-Naumann G(Re) = 1 + 0.15 Re^0.687 (Re <= 1000), 0.44 Re / 24 above."""
     sx = ax - ux
@@ -613,81 +637,175 @@ def _paper_rate(ax, ay, az, ux, uy, uz, d, reynolds_per_slip_diameter, rate_per_
     sz = az - uz
     reynolds = reynolds_per_slip_diameter * math.sqrt(sx * sx + sy * sy + sz * sz) * d
     if reynolds <= 1000.0:
-        g_factor = 1.0 + 0.15 * reynolds ** 0.687
+        g_factor = 1.0 + 0.15 * schiller_naumann_power(reynolds)
     else:
         g_factor = 0.44 * reynolds / 24.0
     return rate_per_g_over_d2 * g_factor / (d * d)
 
 
-@nb.njit(parallel=True, cache=True, fastmath=_PAPER_FASTMATH)
-def _advance_paper_range(uf, vf, wf, dims, ox, oy, oz, dx, pos, vel, diameter, temperature, age, status, prm,
-                         start, stop, dt, dt_each, prefetch):
-    """The paper model over slots start:stop (status != ALIVE skipped); returns how many died this step.
-    ``prefetch`` (bool): hint the air samples of the ember PREFETCH_AHEAD slots on (sparse embers)."""
-    per_ember = dt_each.shape[0] > 0
-    inv_dx = 1.0 / dx
+# The step runs over blocks of PAPER_BLOCK slots in three loops each: the air samples of the block, then
+# the drag rates 1/tau, then the integration. Split, the first two loops vectorise (gathers; the second has
+# no calls: the square root, Re^0.687 by ``schiller_naumann_power``, a division) and each is short enough
+# for the processor to overlap several embers' memory reads. Every ember takes the same operations in the
+# vector and the scalar code, so results still do not depend on an ember's slot
+# (``test_paper_kernel_is_independent_of_the_slot_order``). LLVM vectorises these loops only with the block
+# buffer allocated in the loop body (views of a shared scratch might alias the ember arrays) and with the
+# midpoint scheme in its own kernel.
+PAPER_BLOCK = 128  # slots per block (a multiple of the vector width)
+
+
+@nb.njit(inline="always", cache=True, fastmath=_PAPER_FASTMATH)
+def _block_air(uf, vf, wf, dims, points, b0, n, ox, oy, oz, inv_dx, buf):
+    """buf[0:3, :n] = the air (m/s) at points[b0:b0 + n, 0:3] (m)."""
+    for k in range(n):
+        p = b0 + k
+        ax, ay, az = _paper_air(uf, vf, wf, dims, points[p, 0], points[p, 1], points[p, 2], ox, oy, oz, inv_dx)
+        buf[0, k] = ax
+        buf[1, k] = ay
+        buf[2, k] = az
+
+
+@nb.njit(inline="always", cache=True, fastmath=_PAPER_FASTMATH)
+def _block_rate(velocities, b0, c, diameter, d0, n, buf, reynolds_coefficient, rate_coefficient):
+    """buf[3, :n] = 1/tau (1/s) of embers of diameter[d0:d0 + n] moving at velocities[b0:b0 + n, c:c + 3] in
+    the air buf[0:3]."""
+    for k in range(n):
+        p = b0 + k
+        buf[3, k] = _paper_rate(buf[0, k], buf[1, k], buf[2, k], velocities[p, c], velocities[p, c + 1],
+                                velocities[p, c + 2], diameter[d0 + k], reynolds_coefficient, rate_coefficient)
+
+
+@nb.njit(inline="always", cache=True)
+def _paper_constants(prm, dt):
     rho_a = prm[P_AIR_DENSITY]
     mu = prm[P_AIR_VISCOSITY]
     rho_p = prm[P_EMBER_DENSITY]
     g_eff = -GRAVITY * (1.0 - rho_a / rho_p)
     reynolds_coefficient = rho_a / mu  # Re = rho_a |du| d / mu
     rate_coefficient = 18.0 * mu * prm[P_DRAG_DENSITY_RATIO] / rho_p  # 1/tau = this G / d^2
-    midpoint = int(prm[P_SCHEME]) == SCHEME_EXPONENTIAL_MIDPOINT
     cooling_rate = prm[P_COOLING_RATE]
-    shared_decay = math.exp(-cooling_rate * dt)
+    return g_eff, reynolds_coefficient, rate_coefficient, cooling_rate, math.exp(-cooling_rate * dt)
+
+
+@nb.njit(parallel=True, cache=True, fastmath=_PAPER_FASTMATH)
+def _advance_paper_range(uf, vf, wf, dims, ox, oy, oz, dx, pos, vel, diameter, temperature, age, status, prm,
+                         start, stop, dt, dt_each):
+    """The paper model, first-order scheme, over slots start:stop (status != ALIVE skipped); returns how many
+    died this step.
+
+    The last loop is repeated in :func:`_advance_paper_midpoint_range`: as a shared inlined function, or with
+    the midpoint's loops in this kernel, LLVM vectorises neither kernel's first two loops (13 % slower)."""
+    per_ember = dt_each.shape[0] > 0
+    inv_dx = 1.0 / dx
+    g_eff, reynolds_coefficient, rate_coefficient, cooling_rate, shared_decay = _paper_constants(prm, dt)
     t_s = prm[P_SURROUNDING_TEMPERATURE]
     t_ext = prm[P_EXTINCTION_TEMPERATURE]
     cull = prm[P_DOMAIN_CULL] != 0.0
     cull_z = prm[P_DIMENSION] > 2.5
     lo_x, lo_y, lo_z = prm[P_DOMAIN_LO_X], prm[P_DOMAIN_LO_Y], prm[P_DOMAIN_LO_Z]
     hi_x, hi_y, hi_z = prm[P_DOMAIN_HI_X], prm[P_DOMAIN_HI_Y], prm[P_DOMAIN_HI_Z]
+    blocks = (stop - start + PAPER_BLOCK - 1) // PAPER_BLOCK
     died = 0
-    for q in nb.prange(stop - start):
-        p = start + np.int64(q)  # prange's index is unsigned (shared/FACTS.md)
-        if status[p] != ALIVE:
-            continue
-        step = dt
-        decay = shared_decay
-        if per_ember:
-            step = dt_each[q]
-            decay = math.exp(-cooling_rate * step)
-        x = pos[p, 0]
-        y = pos[p, 1]
-        z = pos[p, 2]
-        ux = vel[p, 0]
-        uy = vel[p, 1]
-        uz = vel[p, 2]
-        d = diameter[p]
-        if prefetch:
-            ahead = min(p + PREFETCH_AHEAD, stop - 1)
-            _paper_prefetch(uf, vf, wf, dims, pos[ahead, 0], pos[ahead, 1], pos[ahead, 2], ox, oy, oz, inv_dx)
-        ax, ay, az = _paper_air(uf, vf, wf, dims, x, y, z, ox, oy, oz, inv_dx)
-        rate = _paper_rate(ax, ay, az, ux, uy, uz, d, reynolds_coefficient, rate_coefficient)
-        if midpoint:
-            hx, hy, hz, hux, huy, huz = exponential_drag_step(x, y, z, ux, uy, uz, ax, ay, az, g_eff, rate,
-                                                              0.5 * step)
-            ax, ay, az = _paper_air(uf, vf, wf, dims, hx, hy, hz, ox, oy, oz, inv_dx)
-            rate = _paper_rate(ax, ay, az, hux, huy, huz, d, reynolds_coefficient, rate_coefficient)
-        nx, ny, nz, nux, nuy, nuz = exponential_drag_step(x, y, z, ux, uy, uz, ax, ay, az, g_eff, rate, step)
-        pos[p, 0] = nx
-        pos[p, 1] = ny
-        pos[p, 2] = nz
-        vel[p, 0] = nux
-        vel[p, 1] = nuy
-        vel[p, 2] = nuz
-        t_p = t_s + (temperature[p] - t_s) * decay
-        temperature[p] = t_p
-        age[p] += step
-        if t_p <= t_ext:
-            status[p] = EXTINGUISHED
-            died += 1
-        elif cull:
-            outside = nx < lo_x or nx > hi_x or ny < lo_y or ny > hi_y
-            if cull_z and (nz < lo_z or nz > hi_z):
-                outside = True
-            if outside:
+    for block in nb.prange(blocks):
+        b0 = start + np.int64(block) * PAPER_BLOCK  # prange's index is unsigned (shared/FACTS.md)
+        n = min(stop - b0, PAPER_BLOCK)
+        buf = np.empty((4, PAPER_BLOCK))  # the air (3) and the drag rate at each slot of the block
+        _block_air(uf, vf, wf, dims, pos, b0, n, ox, oy, oz, inv_dx, buf)
+        _block_rate(vel, b0, 0, diameter, b0, n, buf, reynolds_coefficient, rate_coefficient)
+        local = 0
+        for k in range(n):
+            p = b0 + k
+            if status[p] != ALIVE:
+                continue
+            step = dt
+            decay = shared_decay
+            if per_ember:
+                step = dt_each[p - start]
+                decay = math.exp(-cooling_rate * step)
+            nx, ny, nz, nux, nuy, nuz = exponential_drag_step(pos[p, 0], pos[p, 1], pos[p, 2], vel[p, 0],
+                                                              vel[p, 1], vel[p, 2], buf[0, k], buf[1, k],
+                                                              buf[2, k], g_eff, buf[3, k], step)
+            pos[p, 0] = nx
+            pos[p, 1] = ny
+            pos[p, 2] = nz
+            vel[p, 0] = nux
+            vel[p, 1] = nuy
+            vel[p, 2] = nuz
+            t_p = t_s + (temperature[p] - t_s) * decay
+            temperature[p] = t_p
+            age[p] += step
+            if t_p <= t_ext:
+                status[p] = EXTINGUISHED
+                local += 1
+            elif cull & ((nx < lo_x) | (nx > hi_x) | (ny < lo_y) | (ny > hi_y)
+                         | (cull_z & ((nz < lo_z) | (nz > hi_z)))):  # bitwise: with `or` nothing vectorises
                 status[p] = LEFT_DOMAIN
-                died += 1
+                local += 1
+        died += local
+    return died
+
+
+@nb.njit(parallel=True, cache=True, fastmath=_PAPER_FASTMATH)
+def _advance_paper_midpoint_range(uf, vf, wf, dims, ox, oy, oz, dx, pos, vel, diameter, temperature, age, status,
+                                  prm, start, stop, dt, dt_each):
+    """As :func:`_advance_paper_range` with the second-order scheme: the step takes the air and the drag rate
+    at the half step."""
+    per_ember = dt_each.shape[0] > 0
+    inv_dx = 1.0 / dx
+    g_eff, reynolds_coefficient, rate_coefficient, cooling_rate, shared_decay = _paper_constants(prm, dt)
+    t_s = prm[P_SURROUNDING_TEMPERATURE]
+    t_ext = prm[P_EXTINCTION_TEMPERATURE]
+    cull = prm[P_DOMAIN_CULL] != 0.0
+    cull_z = prm[P_DIMENSION] > 2.5
+    lo_x, lo_y, lo_z = prm[P_DOMAIN_LO_X], prm[P_DOMAIN_LO_Y], prm[P_DOMAIN_LO_Z]
+    hi_x, hi_y, hi_z = prm[P_DOMAIN_HI_X], prm[P_DOMAIN_HI_Y], prm[P_DOMAIN_HI_Z]
+    blocks = (stop - start + PAPER_BLOCK - 1) // PAPER_BLOCK
+    died = 0
+    for block in nb.prange(blocks):
+        b0 = start + np.int64(block) * PAPER_BLOCK  # prange's index is unsigned (shared/FACTS.md)
+        n = min(stop - b0, PAPER_BLOCK)
+        buf = np.empty((4, PAPER_BLOCK))  # the air (3) and the drag rate at each slot of the block
+        _block_air(uf, vf, wf, dims, pos, b0, n, ox, oy, oz, inv_dx, buf)
+        _block_rate(vel, b0, 0, diameter, b0, n, buf, reynolds_coefficient, rate_coefficient)
+        half = np.empty((PAPER_BLOCK, 6))  # half-step position and velocity
+        for k in range(n):
+            p = b0 + k
+            step = dt_each[p - start] if per_ember else dt
+            (half[k, 0], half[k, 1], half[k, 2], half[k, 3], half[k, 4],
+             half[k, 5]) = exponential_drag_step(pos[p, 0], pos[p, 1], pos[p, 2], vel[p, 0], vel[p, 1], vel[p, 2],
+                                                 buf[0, k], buf[1, k], buf[2, k], g_eff, buf[3, k], 0.5 * step)
+        _block_air(uf, vf, wf, dims, half, 0, n, ox, oy, oz, inv_dx, buf)
+        _block_rate(half, 0, 3, diameter, b0, n, buf, reynolds_coefficient, rate_coefficient)
+        local = 0
+        for k in range(n):
+            p = b0 + k
+            if status[p] != ALIVE:
+                continue
+            step = dt
+            decay = shared_decay
+            if per_ember:
+                step = dt_each[p - start]
+                decay = math.exp(-cooling_rate * step)
+            nx, ny, nz, nux, nuy, nuz = exponential_drag_step(pos[p, 0], pos[p, 1], pos[p, 2], vel[p, 0],
+                                                              vel[p, 1], vel[p, 2], buf[0, k], buf[1, k],
+                                                              buf[2, k], g_eff, buf[3, k], step)
+            pos[p, 0] = nx
+            pos[p, 1] = ny
+            pos[p, 2] = nz
+            vel[p, 0] = nux
+            vel[p, 1] = nuy
+            vel[p, 2] = nuz
+            t_p = t_s + (temperature[p] - t_s) * decay
+            temperature[p] = t_p
+            age[p] += step
+            if t_p <= t_ext:
+                status[p] = EXTINGUISHED
+                local += 1
+            elif cull & ((nx < lo_x) | (nx > hi_x) | (ny < lo_y) | (ny > hi_y)
+                         | (cull_z & ((nz < lo_z) | (nz > hi_z)))):  # bitwise: with `or` nothing vectorises
+                status[p] = LEFT_DOMAIN
+                local += 1
+        died += local
     return died
 
 
@@ -819,7 +937,7 @@ _NO_STEPS = np.zeros(0)
 
 def advance_embers(*, u, v, w, origin, dx, position, velocity, diameter, birth_diameter, temperature, age, spin,
                    turbulence, ids, status, contact, parameters, obstacle_kind, obstacle_data, step_index, dt,
-                   start=0, stop=None, dt_each=None, air_temperature=None, general=False, prefetch=False):
+                   start=0, stop=None, dt_each=None, air_temperature=None, general=False):
     """Advance the embers ``start:stop`` of the arrays in place (status != ALIVE are skipped).
 
     ``u, v, w`` staggered air velocity (m/s, see ``kernels.staggered``); ``position``/``velocity``/``spin``/
@@ -848,7 +966,7 @@ def advance_embers(*, u, v, w, origin, dx, position, velocity, diameter, birth_d
                                       contact=contact, parameters=parameters, obstacle_kind=obstacle_kind,
                                       obstacle_data=obstacle_data, step_index=step_index, dt=dt, start=start,
                                       stop=stop, dt_each=dt_each, air_temperature=air_temperature,
-                                      general=general, prefetch=prefetch)
+                                      general=general)
             finally:
                 nb.set_num_threads(threads)
     if not general and is_paper_model(parameters, obstacle_kind):
@@ -857,10 +975,11 @@ def advance_embers(*, u, v, w, origin, dx, position, velocity, diameter, birth_d
         if dims is not None:
             steps = _NO_STEPS if dt_each is None else np.ascontiguousarray(dt_each, dtype=np.float64)
             step = float(dt) if dt_each is None else float(steps.max(initial=0.0))
-            _advance_paper_range(u.reshape(-1), v.reshape(-1), w.reshape(-1), dims, float(origin[0]),
-                                 float(origin[1]), float(origin[2]), float(dx), position, velocity, diameter,
-                                 temperature, age, status, parameters, np.int64(start), np.int64(stop), step,
-                                 steps, bool(prefetch))
+            kernel = (_advance_paper_midpoint_range if int(parameters[P_SCHEME]) == SCHEME_EXPONENTIAL_MIDPOINT
+                      else _advance_paper_range)
+            kernel(u.reshape(-1), v.reshape(-1), w.reshape(-1), dims, float(origin[0]), float(origin[1]),
+                   float(origin[2]), float(dx), position, velocity, diameter, temperature, age, status, parameters,
+                   np.int64(start), np.int64(stop), step, steps)
             return 0
     field = _NO_TEMPERATURE if air_temperature is None else air_temperature
     args = (u, v, w, field, float(origin[0]), float(origin[1]), float(origin[2]), float(dx), position, velocity,

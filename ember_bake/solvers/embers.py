@@ -27,7 +27,6 @@ EMBER_STREAM = 0x454D4252  # "EMBR": this solver's stream in SeedSequence([seed,
 BIRTH_BLOCK = 1.0  # s of continuous time per block of births
 SORT_EVERY = 64  # steps between compactions that also sort by cell
 COMPACT_DEAD_FRACTION = 0.25  # compact early when this fraction of the slots is dead
-PREFETCH_CELLS = 4  # the kernel prefetches the air samples when there are fewer embers than cells / this
 
 _VECTOR_ARRAYS = ("position", "velocity", "spin", "turbulence")
 _SCALAR_ARRAYS = ("diameter", "birth_diameter", "temperature", "age")
@@ -207,12 +206,9 @@ class EmberSolver:
         end_time = start_time + dt
         air = self.air
         air_temperature = self._air_temperature()
-        nx, ny, nz = self._cells()
-        # Sparse embers (under one per PREFETCH_CELLS cells) miss the cache on every air sample: prefetch.
-        prefetch = self.count * PREFETCH_CELLS < nx * ny * nz
         common = dict(u=air.u, v=air.v, w=air.w, origin=air.origin, dx=air.dx, parameters=self._step_parameters(),
                       obstacle_kind=self.obstacle_kind, obstacle_data=self.obstacle_data,
-                      step_index=self.step_index, air_temperature=air_temperature, prefetch=prefetch,
+                      step_index=self.step_index, air_temperature=air_temperature,
                       **self._views())
         old_count = self.count
         contacts = 0

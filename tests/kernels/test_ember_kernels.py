@@ -1,6 +1,7 @@
 """Ember kernels alone: drag law, exponential step, noise, shapes, blackbody colour."""
 import math
 
+import numba as nb
 import numpy as np
 import pytest
 
@@ -194,7 +195,7 @@ def test_paper_kernel_agrees_with_the_general_kernel(scheme, dimension, drag_den
         common = {"u": u, "v": v, "w": w, "origin": origin, "dx": dx, "parameters": prm, "obstacle_kind": kinds,
                   "obstacle_data": data, "general": general, **arrays}
         for step in range(40):
-            K.advance_embers(step_index=step, dt=2e-3, prefetch=step % 2 == 1, **common)
+            K.advance_embers(step_index=step, dt=2e-3, **common)
         K.advance_embers(step_index=40, dt=2e-3, start=2000, stop=3000, dt_each=dt_each, **common)
         runs[general] = arrays
     a, b = runs[True], runs[False]
@@ -222,7 +223,7 @@ def test_paper_kernel_is_the_same_on_one_and_two_threads():
             arrays = {name: array.copy() for name, array in start.items()}
             for step in range(5):
                 K.advance_embers(u=u, v=v, w=w, origin=origin, dx=dx, parameters=prm, obstacle_kind=kinds,
-                                 obstacle_data=data, step_index=step, dt=1e-3, prefetch=step == 2, **arrays)
+                                 obstacle_data=data, step_index=step, dt=1e-3, **arrays)
             results.append(arrays)
     finally:
         numba.set_num_threads(previous)
@@ -254,3 +255,52 @@ def test_sort_keys_and_gather(cells):
             out = K.gathered(array, rows)
             assert out.shape == array.shape and out.dtype == array.dtype
             np.testing.assert_array_equal(out[:rows.size], array[rows])
+
+
+@nb.njit
+def _powers(reynolds, out):
+    for i in range(reynolds.shape[0]):
+        out[i] = K.schiller_naumann_power(reynolds[i])
+
+
+def test_schiller_naumann_power_within_3_ulp_of_the_exact_value():
+    rng = np.random.default_rng(11)
+    reynolds = np.concatenate([np.exp(rng.uniform(math.log(1e-12), math.log(1e6), 400_000)),
+                               rng.uniform(0.0, 1000.0, 400_000), [1e-300, 0.5, 1.0, 2.0, 1000.0, 1e300]])
+    out = np.empty_like(reynolds)
+    _powers(reynolds, out)
+    exact = np.power(reynolds.astype(np.longdouble), np.longdouble(K.SCHILLER_NAUMANN_EXPONENT))
+    ulps = np.abs(out - exact) / np.spacing(exact.astype(np.float64))
+    assert ulps.max() <= 3.0, (ulps.max(), reynolds[ulps.argmax()])
+    assert abs(out[-4] - 1.0) <= 2.3e-16  # Re = 1
+    zero = np.empty(1)
+    _powers(np.zeros(1), zero)
+    assert 0.0 <= zero[0] < 1e-200  # Re = 0: G = 1 exactly
+
+
+@pytest.mark.parametrize("scheme", ["exponential", "exponential_midpoint"])
+def test_paper_kernel_is_independent_of_the_slot_order(scheme):
+    """An ember's step is a function of its own state only: the same embers in another order (so in other
+    places of the kernel's blocks, its vector and scalar loops) end bit for bit the same."""
+    (u, v, w), origin, dx = swirl_air((16, 12, 16))
+    n = 5 * K.PARALLEL_MIN + 37  # a partial last block
+    rng = np.random.default_rng(21)
+    start = ember_arrays(n, rng, np.array(origin) - 0.1, np.array(origin) + np.array((16, 12, 16)) * dx + 0.1)
+    start["status"][::89] = K.EXTINGUISHED
+    prm = K.pack_parameters(air_density=1.0, air_viscosity=2.1e-5, ember_density=500.0, drag_density="ember",
+                            scheme=scheme)
+    kinds, data = K.obstacle_arrays(())
+    order = rng.permutation(n)
+    dt_each = rng.uniform(0.0, 2e-3, n)
+    results = []
+    for permutation in (np.arange(n), order):
+        arrays = {name: array[permutation].copy() for name, array in start.items()}
+        for step in range(6):
+            K.advance_embers(u=u, v=v, w=w, origin=origin, dx=dx, parameters=prm, obstacle_kind=kinds,
+                             obstacle_data=data, step_index=step, dt=1e-3,
+                             dt_each=dt_each[permutation] if step == 3 else None, **arrays)
+        back = np.empty(n, dtype=np.int64)
+        back[permutation] = np.arange(n)
+        results.append({name: array[back] for name, array in arrays.items()})
+    for name in start:
+        np.testing.assert_array_equal(results[0][name], results[1][name], err_msg=name)

@@ -213,7 +213,7 @@ class SwirlAir:
 
 
 def paper_options(**extra):
-    # Enough embers (births at 4e5/s) for the parallel compaction and, sparse early on, the prefetching path.
+    # Enough embers (births at 4e5/s) for the parallel compaction and the paper kernel's partial blocks.
     return dict(dt=1e-3, seed=11, birth_rate=4e5, birth_end=0.03, birth_velocity=(0.0, 0.5, 0.0),
                 birth_region=((0.0, 0.3, 0.0), (1.2, 0.4, 1.2)), birth_temperature_min=1000.2,
                 birth_temperature_max=1100.0, birth_diameter_spread=0.5,
