@@ -876,7 +876,7 @@ def sort_keys(position, slots, *, origin, dx, cells):
     Neighbouring embers then read neighbouring air samples. Bricks rather than plain row-major cells keep
     that true as the embers move: a run of embers from one row of cells, sheared apart, soon reads whole
     planes of the grid (the step cost rose 70 % in 200 steps in ``benchmarks/embers.py``'s swirl), while a
-    brick's embers spread into its neighbours only (no measurable rise in 200 steps)."""
+    brick's embers spread into its neighbours only (under 10 % in 200 steps)."""
     bx, by, bz = brick_shape(cells)
     out = np.empty(slots.shape[0], dtype=np.int64)
     _sort_keys_kernel(position, np.ascontiguousarray(slots, dtype=np.int64), float(origin[0]), float(origin[1]),
