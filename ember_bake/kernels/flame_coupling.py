@@ -43,6 +43,43 @@ def scatter_trilinear(field, value, x, y, z, ox, oy, oz, dx, sx, sy, sz):
     field[i1, j1, k1] += value * fx * fy * fz
 
 
+@nb.njit(inline="always", cache=True)
+def _relax_one(p, velocities, mass, temperature, air_velocity, air_temperature, decay_v, decay_t, specific_heat,
+               particle_impulse, particle_heat):
+    """Relax particle ``p`` toward the air it sampled; returns its heat Q (J) given to the air."""
+    m = mass[p]
+    for a in range(3):
+        ua = air_velocity[p, a]
+        new = ua + (velocities[p, a] - ua) * decay_v
+        particle_impulse[p, a] = m * (new - velocities[p, a])
+        velocities[p, a] = new
+    ta = air_temperature[p]
+    t_new = ta + (temperature[p] - ta) * decay_t
+    q = m * specific_heat * (temperature[p] - t_new)
+    particle_heat[p] = q
+    temperature[p] = t_new
+    return q
+
+
+@nb.njit(inline="always", cache=True)
+def _decays(dt, drag_time, heat_time):
+    decay_v = math.exp(-dt / drag_time) if drag_time > 0.0 else 1.0
+    decay_t = math.exp(-dt / heat_time) if heat_time > 0.0 else 1.0
+    return decay_v, decay_t
+
+
+@nb.njit(cache=True)
+def relax(velocities, mass, temperature, air_velocity, air_temperature, dt, drag_time, heat_time, specific_heat,
+          particle_impulse, particle_heat):
+    """The drag and heat relaxation of :func:`relax_and_scatter` (the same arithmetic) toward an air that takes
+    no feedback: updates ``velocities`` and ``temperature`` and writes ``particle_impulse`` J and
+    ``particle_heat`` Q, but scatters nothing."""
+    decay_v, decay_t = _decays(dt, drag_time, heat_time)
+    for p in range(velocities.shape[0]):
+        _relax_one(p, velocities, mass, temperature, air_velocity, air_temperature, decay_v, decay_t,
+                   specific_heat, particle_impulse, particle_heat)
+
+
 @nb.njit(cache=True)
 def relax_and_scatter(positions, velocities, mass, temperature, air_velocity, air_temperature, dt, drag_time,
                       heat_time, specific_heat, ox, oy, oz, dx, u, v, w, grid_temperature, inv_face_mass,
@@ -55,23 +92,13 @@ def relax_and_scatter(positions, velocities, mass, temperature, air_velocity, ai
     Writes each particle's J (N s; N s/m in 2D) into ``particle_impulse`` (N, 3) and Q (J; J/m in 2D) into
     ``particle_heat``. ``drag_time`` / ``heat_time`` (s) <= 0 disables that exchange.
     """
-    decay_v = math.exp(-dt / drag_time) if drag_time > 0.0 else 1.0
-    decay_t = math.exp(-dt / heat_time) if heat_time > 0.0 else 1.0
+    decay_v, decay_t = _decays(dt, drag_time, heat_time)
     for p in range(positions.shape[0]):
         x = positions[p, 0]
         y = positions[p, 1]
         z = positions[p, 2]
-        m = mass[p]
-        for a in range(3):
-            ua = air_velocity[p, a]
-            new = ua + (velocities[p, a] - ua) * decay_v
-            particle_impulse[p, a] = m * (new - velocities[p, a])
-            velocities[p, a] = new
-        ta = air_temperature[p]
-        t_new = ta + (temperature[p] - ta) * decay_t
-        q = m * specific_heat * (temperature[p] - t_new)
-        particle_heat[p] = q
-        temperature[p] = t_new
+        q = _relax_one(p, velocities, mass, temperature, air_velocity, air_temperature, decay_v, decay_t,
+                       specific_heat, particle_impulse, particle_heat)
         scatter_trilinear(u, -particle_impulse[p, 0] * inv_face_mass, x, y, z, ox, oy, oz, dx, 0.0, 0.5, 0.5)
         scatter_trilinear(v, -particle_impulse[p, 1] * inv_face_mass, x, y, z, ox, oy, oz, dx, 0.5, 0.0, 0.5)
         if scatter_w:

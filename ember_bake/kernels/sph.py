@@ -25,8 +25,11 @@ term is antisymmetric, so total momentum and (with one c_p) total heat are conse
 The density pass scans the cell grid of :mod:`ember_bake.kernels.neighbours` (particles sorted by cell) over
 the partners j > i only (each pair once, added to both), in branch-free loops over contiguous index ranges that
 vectorise, and records those partners in a half table that the force pass walks, again adding each pair's
-value to both sides. Both passes are serial: one fixed summation order, so results do not depend on the thread
-count and a resume repeats bit for bit.
+value to both sides. Both passes run in parallel over slabs of cell layers along the slowest axis of the cell
+index (:func:`slab_starts`; the partners j > i of a slab lie in it and the next one): all even slabs at once,
+then all odd ones, so no two threads write the same particle and every particle receives its terms in one
+fixed order. The slabs depend on the grid only, so results do not depend on the thread count and a resume
+repeats bit for bit.
 """
 from __future__ import annotations
 
@@ -37,9 +40,11 @@ import numba as nb
 import numpy as np
 
 from ember_bake.kernels.neighbours import cell_coordinates
+from ember_bake.kernels.threads import threads_for
 
 SUPPORT = 2.0  # support radius of the cubic spline, in smoothing lengths
 ETA2 = 0.01  # eta^2 / h^2: keeps the viscosity and heat terms finite for close pairs
+PARALLEL_MIN = 4096  # fewer particles than this run the pair passes on one thread
 
 
 @nb.njit(inline="always", cache=True)
@@ -123,50 +128,56 @@ def kernel_gradient(*, offsets: np.ndarray, h: float, dimension: int) -> np.ndar
 
 # ------------------------------------------------------------------------------------ symmetric pair passes
 @nb.njit(inline="always", cache=True)
-def _forward_rows(cell_start, i, xi, yi, zi, lx, ly, lz, inv_cell, nx, ny, nz, reach, begins, ends):
+def _gap(coordinate, cell_lower, cell, margin):
+    """Distance (m) from ``coordinate`` to the cell [cell_lower, cell_lower + cell), less ``margin`` (>= 0)."""
+    return max(max(cell_lower - coordinate, coordinate - cell_lower - cell) - margin, 0.0)
+
+
+@nb.njit(inline="always", cache=True)
+def _forward_rows(cell_start, i, xi, yi, zi, lx, ly, lz, cell, nx, ny, nz, reach, radius2, begins, ends):
     """The sorted-index ranges holding every j > i partner of ``i`` exactly once across all particles: the rest
-    of i's own row after i, then the full rows (cy, cz) after i's row in (z, y) order within ``reach``.
-    Writes them into ``begins``/``ends`` and returns their number."""
+    of i's own row after i, then the rows (cy, cz) after i's row in (z, y) order within ``reach``, each cut
+    to the cells a sphere of radius^2 ``radius2`` around i can reach in it (a row no partner can be in is
+    skipped; a margin of 1e-9 cells covers rounding at the cell walls). Writes them into ``begins``/``ends``
+    and returns their number."""
+    inv_cell = 1.0 / cell
     ix, iy, iz = cell_coordinates(xi, yi, zi, lx, ly, lz, inv_cell, nx, ny, nz)
-    first = max(ix - reach, 0)
-    last = min(ix + reach, nx - 1)
+    margin = 1e-9 * cell
     count = 0
-    begins[0] = i + 1
-    ends[0] = cell_start[nx * (iy + ny * iz) + last + 1]
-    count = 1
     for cz in range(iz, min(iz + reach + 1, nz)):
-        y0 = iy + 1 if cz == iz else max(iy - reach, 0)
+        gz = _gap(zi, lz + cz * cell, cell, margin)
+        y0 = iy if cz == iz else max(iy - reach, 0)
         for cy in range(y0, min(iy + reach + 1, ny)):
+            gy = _gap(yi, ly + cy * cell, cell, margin)
+            room = radius2 - gy * gy - gz * gz
+            if room <= 0.0:
+                continue
+            half = math.sqrt(room) + margin
+            first = max(int((xi - half - lx) * inv_cell), ix - reach, 0)
+            last = min(int((xi + half - lx) * inv_cell), ix + reach, nx - 1)
             row = nx * (cy + ny * cz)
-            begins[count] = cell_start[row + first]
-            ends[count] = cell_start[row + last + 1]
-            count += 1
+            b = i + 1 if cy == iy and cz == iz else cell_start[row + first]
+            e = cell_start[row + last + 1]
+            if e > b:
+                begins[count] = b
+                ends[count] = e
+                count += 1
     return count
 
 
-@nb.njit(cache=True, fastmath=True)
-def _density_pairs(x, y, z, mass, cell_start, lx, ly, lz, inv_cell, nx, ny, nz, reach, h, dimension, density,
-                   scratch, table, counts):
-    """Summation density, each pair evaluated ONCE (i < j) and added to both: serial, so its sums run in one
-    fixed order whatever the thread count. Per range of candidates a branch-free loop (W = 0 beyond 2h) fills
-    ``scratch`` with the weights and vectorises; a second loop adds them to the partners and records the
-    partners j > i with W > 0 in the half table ``table[i, :counts[i]]`` (branch-free; a count reaching the
-    width means it overflowed, the last column being scratch)."""
+@nb.njit(inline="always", cache=True, fastmath=True)
+def _density_slab(x, y, z, mass, cell_start, lx, ly, lz, cell, nx, ny, nz, reach, radius2, sigma, inv_h, begin,
+                  end, density, scratch, begins, ends, table, counts):
+    """The density pairs of the particles ``begin <= i < end`` (one slab), in index order: see
+    :func:`_density_pairs`."""
     last = table.shape[1] - 1
-    n = x.shape[0]
-    sigma = cubic_sigma(h, dimension)
-    inv_h = 1.0 / h
-    rows = (2 * reach + 1) ** 2 + 1
-    begins = np.empty(rows, dtype=np.int64)
-    ends = np.empty(rows, dtype=np.int64)
-    for i in range(n):
-        density[i] = mass[i] * sigma
-    for i in range(n):
+    for i in range(begin, end):
         xi = x[i]
         yi = y[i]
         zi = z[i]
         mi = mass[i]
-        count = _forward_rows(cell_start, i, xi, yi, zi, lx, ly, lz, inv_cell, nx, ny, nz, reach, begins, ends)
+        count = _forward_rows(cell_start, i, xi, yi, zi, lx, ly, lz, cell, nx, ny, nz, reach, radius2, begins,
+                              ends)
         total = 0.0
         k = 0
         for r in range(count):
@@ -190,85 +201,161 @@ def _density_pairs(x, y, z, mass, cell_start, lx, ly, lz, inv_cell, nx, ny, nz, 
         density[i] += total
 
 
-@nb.njit(cache=True)
-def _force_pairs(data, table, counts, h, dimension, viscosity, artificial_viscosity, sound_speed, diffusivity, out):
-    """Pressure, viscous and heat-diffusion pair terms over the half table of :func:`_density_pairs`, each
-    pair ONCE (i < j): the pair's value X is computed once and added as -m_j X to i and +m_i X to j, so
-    momentum and heat balance to round-off. Serial (one fixed order whatever the thread count). ``data``
-    (10, N) holds x, y, z, u, v, w, m, rho, p/rho^2, T; ``out`` (4, N) receives a_x, a_y, a_z, dT/dt."""
-    n = data.shape[1]
+@nb.njit(parallel=True, cache=True, fastmath=True)
+def _density_pairs(x, y, z, mass, cell_start, slab_start, lx, ly, lz, cell, nx, ny, nz, reach, h, dimension,
+                   density, scratch, table, counts):
+    """Summation density, each pair evaluated ONCE (i < j) and added to both, in parallel over slabs.
+
+    ``slab_start`` (slabs + 1) cuts the sorted particles into slabs of at least ``reach`` cell layers along the
+    slowest axis of the cell index (:func:`slab_starts`), so the partners j > i of a particle of slab s lie in
+    slabs s and s + 1. All even slabs run at once, then all odd slabs: no two threads write the same
+    particle, and each particle receives its terms in one fixed order (its own slab's in index order and the
+    slab before's in index order, the even one first) whatever the thread count. Per range of candidates a
+    branch-free loop (W = 0 beyond 2h) fills the slab's ``scratch`` row with the weights and vectorises; a
+    second loop adds them to the partners and records the partners j > i with W > 0 in the half table
+    ``table[i, :counts[i]]`` (branch-free; a count reaching the width means it overflowed, the last column
+    being scratch)."""
+    slabs = slab_start.shape[0] - 1
     sigma = cubic_sigma(h, dimension)
     inv_h = 1.0 / h
-    eta2 = ETA2 * h * h
-    k_physical = 2.0 * (dimension + 2) * viscosity
-    k_artificial = artificial_viscosity * sound_speed * h
-    heat_factor = 4.0 * diffusivity
-    out[:, :] = 0.0
-    for i in range(n):
-        xi = data[0, i]
-        yi = data[1, i]
-        zi = data[2, i]
-        ui = data[3, i]
-        vi = data[4, i]
-        wi = data[5, i]
-        mi = data[6, i]
-        rhoi = data[7, i]
-        pri = data[8, i]
-        ti = data[9, i]
+    radius2 = (SUPPORT * h) ** 2
+    rows = (2 * reach + 1) ** 2
+    for phase in range(2):
+        for t in nb.prange((slabs - phase + 1) // 2):
+            s = 2 * t + phase
+            if phase == 0:  # the self terms of slabs s and s + 1, which only this slab's thread writes now
+                for i in range(slab_start[s], slab_start[min(s + 2, slabs)]):
+                    density[i] = mass[i] * sigma
+            begins = np.empty(rows, dtype=np.int64)
+            ends = np.empty(rows, dtype=np.int64)
+            _density_slab(x, y, z, mass, cell_start, lx, ly, lz, cell, nx, ny, nz, reach, radius2, sigma, inv_h,
+                          slab_start[s], slab_start[s + 1], density, scratch[s], begins, ends, table, counts)
+
+
+@nb.njit(inline="always", cache=True)
+def _force_slab(positions, velocities, mass, density, pressure_term, temperature, table, counts, begin, end,
+                sigma, inv_h, eta2, k_physical, k_artificial, heat_factor, acceleration, heating):
+    """The force pairs of the particles ``begin <= i < end`` (one slab), in index order: see
+    :func:`_force_pairs`."""
+    for i in range(begin, end):
+        xi = positions[i, 0]
+        yi = positions[i, 1]
+        zi = positions[i, 2]
+        ui = velocities[i, 0]
+        vi = velocities[i, 1]
+        wi = velocities[i, 2]
+        mi = mass[i]
+        rhoi = density[i]
+        pri = pressure_term[i]
+        ti = temperature[i]
         sx = 0.0
         sy = 0.0
         sz = 0.0
         st = 0.0
         for c in range(counts[i]):
             j = table[i, c]
-            dx = xi - data[0, j]
-            dy = yi - data[1, j]
-            dz = zi - data[2, j]
+            dx = xi - positions[j, 0]
+            dy = yi - positions[j, 1]
+            dz = zi - positions[j, 2]
             r2 = dx * dx + dy * dy + dz * dz
             if r2 > 0.0:
                 _, f = cubic_w_and_f(math.sqrt(r2), inv_h, sigma)
             else:  # coincident particles: no direction to push along
                 f = 0.0
-            vdotr = (ui - data[3, j]) * dx + (vi - data[4, j]) * dy + (wi - data[5, j]) * dz
+            vdotr = (ui - velocities[j, 0]) * dx + (vi - velocities[j, 1]) * dy + (wi - velocities[j, 2]) * dz
             k = k_physical + (k_artificial if vdotr < 0.0 else 0.0)
             inv_r2 = 1.0 / (r2 + eta2)
-            inv_sum = 1.0 / (rhoi + data[7, j])
-            s = f * (pri + data[8, j] - 2.0 * k * vdotr * inv_r2 * inv_sum)
+            inv_sum = 1.0 / (rhoi + density[j])
+            s = f * (pri + pressure_term[j] - 2.0 * k * vdotr * inv_r2 * inv_sum)
             px = s * dx
             py = s * dy
             pz = s * dz
-            e = heat_factor * f * inv_sum * (ti - data[9, j]) * r2 * inv_r2
-            mj = data[6, j]
+            e = heat_factor * f * inv_sum * (ti - temperature[j]) * r2 * inv_r2
+            mj = mass[j]
             sx -= mj * px
             sy -= mj * py
             sz -= mj * pz
             st += mj * e
-            out[0, j] += mi * px
-            out[1, j] += mi * py
-            out[2, j] += mi * pz
-            out[3, j] -= mi * e
-        out[0, i] += sx
-        out[1, i] += sy
-        out[2, i] += sz
-        out[3, i] += st
+            acceleration[j, 0] += mi * px
+            acceleration[j, 1] += mi * py
+            acceleration[j, 2] += mi * pz
+            heating[j] -= mi * e
+        acceleration[i, 0] += sx
+        acceleration[i, 1] += sy
+        acceleration[i, 2] += sz
+        heating[i] += st
+
+
+@nb.njit(parallel=True, cache=True)
+def _force_pairs(positions, velocities, mass, density, pressure_term, temperature, table, counts, slab_start, h,
+                 dimension, viscosity, artificial_viscosity, sound_speed, diffusivity, acceleration, heating):
+    """Pressure, viscous and heat-diffusion pair terms over the half table of :func:`_density_pairs`, each
+    pair ONCE (i < j): the pair's value X is computed once and added as -m_j X to i and +m_i X to j, so
+    momentum and heat balance to round-off. Parallel over the slabs of ``slab_start`` as the density pass
+    (even slabs, then odd): one fixed order of the terms of every particle whatever the thread count.
+    ``pressure_term`` is p / rho^2; writes ``acceleration`` (N, 3) and ``heating`` dT/dt (N,)."""
+    slabs = slab_start.shape[0] - 1
+    sigma = cubic_sigma(h, dimension)
+    inv_h = 1.0 / h
+    eta2 = ETA2 * h * h
+    k_physical = 2.0 * (dimension + 2) * viscosity
+    k_artificial = artificial_viscosity * sound_speed * h
+    heat_factor = 4.0 * diffusivity
+    for phase in range(2):
+        for t in nb.prange((slabs - phase + 1) // 2):
+            s = 2 * t + phase
+            if phase == 0:  # zero slabs s and s + 1, which only this slab's thread writes now
+                for i in range(slab_start[s], slab_start[min(s + 2, slabs)]):
+                    acceleration[i, 0] = 0.0
+                    acceleration[i, 1] = 0.0
+                    acceleration[i, 2] = 0.0
+                    heating[i] = 0.0
+            _force_slab(positions, velocities, mass, density, pressure_term, temperature, table, counts,
+                        slab_start[s], slab_start[s + 1], sigma, inv_h, eta2, k_physical, k_artificial,
+                        heat_factor, acceleration, heating)
+
+
+def slab_starts(grid) -> np.ndarray:
+    """Sorted-index bounds (slabs + 1, int64) of the slabs the pair passes run in parallel.
+
+    The slabs cut the slowest axis of the cell index (z, or y when the grid has one layer in z) into runs of
+    whole cell layers, as even as they divide, each at least ``reach`` layers thick: a multiple of 4 of them
+    where there are 8 or more (4 where 4 to 7), so that two threads split each phase evenly. They depend on
+    the grid only, never on the thread count.
+    """
+    nx, ny, nz = grid.dims
+    layers, stride = (nz, nx * ny) if nz > 1 else (ny, nx)
+    count = max(layers // grid.reach, 1)
+    if count >= 8:
+        count -= count % 4
+    elif count >= 4:
+        count = 4
+    edges = (np.arange(count + 1, dtype=np.int64) * layers) // count
+    return np.ascontiguousarray(grid.cell_start[edges * stride])
 
 
 @dataclass
 class Neighbours:
     """The half neighbour table of the last density pass: ``table[i, :counts[i]]`` are the sorted indices
-    j > i within the support of i (each pair once; the force pass applies it to both)."""
+    j > i within the support of i (each pair once; the force pass applies it to both), and the slabs
+    (:func:`slab_starts`) both passes run in parallel."""
 
     table: np.ndarray
     counts: np.ndarray
+    slab_start: np.ndarray
 
 
 def sph_density(*, positions: np.ndarray, mass: np.ndarray, grid, h: float, dimension: int,
-                out: np.ndarray | None = None, width: int = 32):
+                out: np.ndarray | None = None, width: int = 32, table: np.ndarray | None = None,
+                serial_below: int = PARALLEL_MIN):
     """Summation density rho_i (kg/m^d) of particles SORTED by ``grid`` (a neighbours.CellGrid built with
     radius 2h from these positions, which were then permuted by ``grid.order``).
 
     Returns ``(density, neighbours)``; the :class:`Neighbours` half table feeds :func:`sph_forces`. It starts
-    ``width`` wide and widens itself (rerunning the pass) when a particle has more partners j > i.
+    ``width`` wide and widens itself (rerunning the pass) when a particle has more partners j > i; ``table``
+    (int32, at least N rows, C-contiguous) is memory to reuse for it, whose own width is then the starting
+    one. Fewer than ``serial_below`` particles run on one thread (the same sums: the slabs do not depend on
+    the thread count).
     """
     n = positions.shape[0]
     if out is None:
@@ -277,47 +364,62 @@ def sph_density(*, positions: np.ndarray, mass: np.ndarray, grid, h: float, dime
     x, y, z = (np.ascontiguousarray(positions[:, a]) for a in range(3))
     mass = np.ascontiguousarray(mass, dtype=np.float64)
     reach = grid.reach
+    slab_start = slab_starts(grid)
     longest = int(np.diff(grid.cell_start).max()) if n else 0
-    scratch = np.empty(longest * (2 * reach + 1) + 1)
+    scratch = np.empty((slab_start.shape[0] - 1, longest * (2 * reach + 1) + 1))
+    counts = np.empty(n, dtype=np.int64)
+    if table is not None and (table.shape[0] < n or table.dtype != np.int32 or not table.flags.c_contiguous):
+        table = None
     while True:
-        table = np.empty((n, width), dtype=np.int32)
-        counts = np.empty(n, dtype=np.int64)
-        _density_pairs(x, y, z, mass, grid.cell_start, grid.lower[0], grid.lower[1], grid.lower[2],
-                       1.0 / grid.cell_size, grid.dims[0], grid.dims[1], grid.dims[2], reach, float(h),
-                       int(dimension), out, scratch, table, counts)
+        rows = table[:n] if table is not None else np.empty((n, width), dtype=np.int32)
+        with threads_for(n, serial_below):
+            _density_pairs(x, y, z, mass, grid.cell_start, slab_start, grid.lower[0], grid.lower[1], grid.lower[2],
+                           grid.cell_size, grid.dims[0], grid.dims[1], grid.dims[2], reach, float(h),
+                           int(dimension), out, scratch, rows, counts)
         most = int(counts.max()) if n else 0
-        if most < width:  # the last column is the scan's scratch slot
-            return out, Neighbours(table, counts)
+        if most < rows.shape[1]:  # the last column is the scan's scratch slot
+            return out, Neighbours(rows, counts, slab_start)
         width = most + 8
+        table = None
 
 
 def sph_forces(*, positions, velocities, mass, density, pressure, temperature, neighbours: Neighbours, h: float,
                dimension: int, viscosity: float, artificial_viscosity: float, sound_speed: float,
-               diffusivity: float, acceleration: np.ndarray | None = None, heating: np.ndarray | None = None):
+               diffusivity: float, acceleration: np.ndarray | None = None, heating: np.ndarray | None = None,
+               serial_below: int = PARALLEL_MIN):
     """Pressure + viscous acceleration (m/s^2, (N, 3)) and heat-diffusion rate dT/dt (K/s, (N,)).
 
     ``viscosity`` nu (m^2/s), ``artificial_viscosity`` alpha (-), ``sound_speed`` c_s (m/s), ``diffusivity``
     kappa (m^2/s); ``neighbours`` from :func:`sph_density` on the same sorted particles. Returns
-    (acceleration, heating).
+    (acceleration, heating), written into the arrays given (C-contiguous float64) or new ones.
     """
     n = positions.shape[0]
-    data = np.empty((10, n))
-    data[0:3] = np.asarray(positions).T
-    data[3:6] = np.asarray(velocities).T
-    data[6] = mass
-    data[7] = density
-    np.divide(pressure, density * density, out=data[8])
-    data[9] = temperature
-    result = np.empty((4, n))
-    _force_pairs(data, neighbours.table, neighbours.counts, float(h), int(dimension), float(viscosity),
-                 float(artificial_viscosity), float(sound_speed), float(diffusivity), result)
-    if acceleration is None:
-        acceleration = np.empty((n, 3))
-    if heating is None:
-        heating = np.empty(n)
-    acceleration[...] = result[:3].T
-    heating[...] = result[3]
-    return acceleration, heating
+    f64 = np.float64
+    positions = np.ascontiguousarray(positions, dtype=f64)
+    velocities = np.ascontiguousarray(velocities, dtype=f64)
+    mass = np.ascontiguousarray(mass, dtype=f64)
+    density = np.ascontiguousarray(density, dtype=f64)
+    temperature = np.ascontiguousarray(temperature, dtype=f64)
+    pressure_term = np.divide(pressure, density * density)
+    if acceleration is None or not (acceleration.flags.c_contiguous and acceleration.dtype == f64):
+        result = np.empty((n, 3))
+    else:
+        result = acceleration
+    if heating is None or not (heating.flags.c_contiguous and heating.dtype == f64):
+        rate = np.empty(n)
+    else:
+        rate = heating
+    with threads_for(n, serial_below):
+        _force_pairs(positions, velocities, mass, density, pressure_term, temperature, neighbours.table,
+                     neighbours.counts, neighbours.slab_start, float(h), int(dimension), float(viscosity),
+                     float(artificial_viscosity), float(sound_speed), float(diffusivity), result, rate)
+    if acceleration is not None and acceleration is not result:
+        acceleration[...] = result
+        result = acceleration
+    if heating is not None and heating is not rate:
+        heating[...] = rate
+        rate = heating
+    return result, rate
 
 
 def pressure_from_density(*, density, rest_density, sound_speed: float, out=None):

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ember_bake.kernels.flame_coupling import relax_and_scatter, scatter_cells
+from ember_bake.kernels.flame_coupling import relax, relax_and_scatter, scatter_cells
 from ember_bake.kernels.staggered import sample_at, sample_velocity_at
 
 AIR_DENSITY = 1.2  # kg/m^3, when the air object has no rho_air
@@ -68,22 +68,20 @@ def exchange(*, air, positions, velocities, mass, temperature, air_velocity, air
     (N,) it gave the grid (J; 2D J/m). The grid received -sum J and +sum Q, to round-off.
     """
     n = positions.shape[0]
-    impulse = np.zeros((n, 3))
-    heat = np.zeros(n)
+    impulse = np.empty((n, 3))
+    heat = np.empty(n)
     if n == 0:
         return impulse, heat
-    if feedback and air is not None:
-        face_mass, cell_heat = air_heat_capacity(air, dimension)
-        o, dx = air.origin, float(air.dx)
-        u, v, w, t_grid = air.u, air.v, air.w, air.temperature
-        inv_face_mass, inv_cell_heat = 1.0 / face_mass, 1.0 / cell_heat
-    else:  # scatter into a throw-away cell with zero weight
-        o, dx = (0.0, 0.0, 0.0), 1.0
-        u = v = w = t_grid = np.zeros((1, 1, 1))
-        inv_face_mass = inv_cell_heat = 0.0
+    if not (feedback and air is not None):  # a reservoir: relax toward it, nothing to scatter
+        relax(velocities, mass, temperature, air_velocity, air_temperature, float(dt), float(drag_time),
+              float(heat_time), float(specific_heat), impulse, heat)
+        return impulse, heat
+    face_mass, cell_heat = air_heat_capacity(air, dimension)
+    o, dx = air.origin, float(air.dx)
     relax_and_scatter(positions, velocities, mass, temperature, air_velocity, air_temperature, float(dt),
                       float(drag_time), float(heat_time), float(specific_heat), float(o[0]), float(o[1]),
-                      float(o[2]), dx, u, v, w, t_grid, inv_face_mass, inv_cell_heat, dimension == 3, impulse, heat)
+                      float(o[2]), dx, air.u, air.v, air.w, air.temperature, 1.0 / face_mass, 1.0 / cell_heat,
+                      dimension == 3, impulse, heat)
     return impulse, heat
 
 

@@ -3,8 +3,8 @@
 After Mabuchi, Fujishiro & Ohno 2011 (an SPH gas whose simple reaction releases heat, buoyancy as the external
 force) with the grid coupling of Fujisawa et al. 2020 in spirit; neither paper's constants are public, so the
 model, its equations and every constant are documented in ``docs/flame.md``. Kernels: ``kernels/sph.py``
-(sums), ``kernels/neighbours.py`` (cell grid), ``kernels/flame_reaction.py``, ``kernels/flame_coupling.py``;
-the exchange with the air: ``solvers/coupling.py``.
+(sums), ``kernels/neighbours.py`` (cell grid), ``kernels/flame_reaction.py``, ``kernels/flame_coupling.py``,
+``kernels/flame_step.py`` (the per-particle updates, fused); the exchange with the air: ``solvers/coupling.py``.
 
 One substep of length dt (``step(dt)`` cuts dt into substeps no longer than :meth:`FlameSolver.stable_dt`):
 
@@ -29,8 +29,10 @@ import numpy as np
 
 from ember_bake.errors import SceneError
 from ember_bake.kernels.flame_reaction import react
+from ember_bake.kernels.flame_step import drift, kick, max_speed_squared, permute_particles, removal_mask
 from ember_bake.kernels.neighbours import build_cell_grid
-from ember_bake.kernels.sph import SUPPORT, pressure_from_density, sph_density, sph_forces
+from ember_bake.kernels.sph import PARALLEL_MIN, SUPPORT, pressure_from_density, sph_density, sph_forces
+from ember_bake.kernels.threads import threads_for
 from ember_bake.solvers import coupling
 
 FLAME_STREAM = 0x464C414D  # "FLAM": the flame's random stream
@@ -276,6 +278,7 @@ class FlameSolver:
             self._speeds.append(mixture_rate / (self.emission_density * area))
         self._blocks: dict = {}
         self._table_width = 32 if self.dimension == 3 else 16
+        self._table = None  # the neighbour table's memory, reused from substep to substep
 
         self.time = 0.0
         self.next_id = 0
@@ -364,7 +367,7 @@ class FlameSolver:
     def stable_dt(self) -> float:
         """The longest stable substep (s): acoustic CFL, viscous, diffusive, force and reaction bounds."""
         h = self.smoothing_length
-        vmax = float(np.sqrt(np.max(np.sum(self.velocities ** 2, axis=1)))) if self.count else 0.0
+        vmax = math.sqrt(max_speed_squared(np.ascontiguousarray(self.velocities)))
         bounds = [0.3 * h / (self.sound_speed * (1.0 + 0.6 * self.artificial_viscosity) + vmax)]
         if self.viscosity > 0.0:
             bounds.append(0.125 * h * h / self.viscosity)
@@ -407,9 +410,7 @@ class FlameSolver:
         d = self.dimension
         h = self.smoothing_length
         grid = build_cell_grid(positions=self.positions, radius=SUPPORT * h, dimension=d, reach=SEARCH_REACH)
-        order = grid.order
-        for name in PARTICLE_ARRAYS:
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+        self._sort(grid.order)
         n = self.count
         if self.air is not None:
             air_velocity, air_temperature = coupling.sample_air(air=self.air, positions=self.positions)
@@ -418,8 +419,11 @@ class FlameSolver:
             air_temperature = np.full(n, self.ambient_temperature)
 
         self.density, neighbours = sph_density(positions=self.positions, mass=self.mass, grid=grid, h=h,
-                                               dimension=d, width=self._table_width)
+                                               dimension=d, width=self._table_width, table=self._table)
         self._table_width = neighbours.table.shape[1]
+        if self._table is None or self._table.shape[1] != self._table_width or self._table.shape[0] < n:
+            # keep the table's memory for the next substeps, with room for some more particles
+            self._table = np.empty((n + n // 4 + 64, self._table_width), dtype=np.int32)
         pressure = pressure_from_density(density=self.density, rest_density=self.rest_density(self.temperature),
                                          sound_speed=self.sound_speed)
         acceleration, heating = sph_forces(
@@ -427,10 +431,9 @@ class FlameSolver:
             pressure=pressure, temperature=self.temperature, neighbours=neighbours, h=h, dimension=d,
             viscosity=self.viscosity, artificial_viscosity=self.artificial_viscosity, sound_speed=self.sound_speed,
             diffusivity=self.thermal_diffusivity)
-        acceleration[:, 1] += self.buoyancy * GRAVITY * (self.temperature - air_temperature) / self.temperature
-        self._max_acceleration = float(np.sqrt(np.max(np.sum(acceleration ** 2, axis=1))))
-        self.velocities += dt * acceleration
-        self.temperature += dt * heating
+        # buoyancy a_y += b g (T - T_air) / T, then v += dt a, T += dt dT/dt
+        self._max_acceleration = math.sqrt(kick(acceleration, heating, self.temperature, air_temperature,
+                                                self.velocities, self.buoyancy * GRAVITY, dt))
 
         burnt = np.empty(n)
         react(self.temperature, self.fuel, dt, self.pre_exponential, self.activation_temperature,
@@ -445,33 +448,43 @@ class FlameSolver:
             temperature=self.temperature, air_velocity=air_velocity, air_temperature=air_temperature, dt=dt,
             drag_time=self.drag_time, heat_time=self.heat_exchange_time, specific_heat=self.specific_heat,
             dimension=d, feedback=self.feedback)
+        exchanged = float(heat.sum())
         if self.feedback:
-            self.heat_to_grid += float(heat.sum())
+            self.heat_to_grid += exchanged
             self.momentum_to_grid -= impulse.sum(axis=0)
         else:
-            self.heat_lost += float(heat.sum())
-        self._stats["heat_exchanged"] += float(heat.sum())
+            self.heat_lost += exchanged
+        self._stats["heat_exchanged"] += exchanged
 
-        self.positions += dt * self.velocities
-        if self.floor is not None:
-            below = self.positions[:, 1] < self.floor
-            if below.any():
-                self.positions[below, 1] = 2.0 * self.floor - self.positions[below, 1]
-                self.velocities[below, 1] = np.abs(self.velocities[below, 1])
-        self.age += dt
+        # x += dt v (reflected at the floor), age += dt
+        drift(self.positions, self.velocities, self.age, dt, 0.0 if self.floor is None else float(self.floor),
+              self.floor is not None)
         self._remove(air_temperature)
 
+    def _sort(self, order) -> None:
+        """Permute every particle array into ``order`` (new arrays: the old ones may be shared by callers)."""
+        n = order.shape[0]
+        out = {name: np.empty_like(getattr(self, name), shape=(n,) + getattr(self, name).shape[1:])
+               for name in PARTICLE_ARRAYS}
+        arrays = [np.ascontiguousarray(getattr(self, name)) for name in PARTICLE_ARRAYS]
+        with threads_for(n, PARALLEL_MIN):
+            permute_particles(order, *arrays, *(out[name] for name in PARTICLE_ARRAYS))
+        for name in PARTICLE_ARRAYS:
+            setattr(self, name, out[name])
+
     def _remove(self, air_temperature) -> None:
-        burnt = self.fuel <= self.burnt_fraction * self.initial_fuel
-        cooled = self.temperature - air_temperature < self.removal_excess_temperature
-        gone = (burnt & cooled) | (self.age > self.max_age)
+        # burnt and cooled, too old, or (with a feedback grid) outside the grid
         if self.feedback:
             lower, upper = coupling.air_bounds(self.air)
             axes = self.dimension
-            outside = np.any((self.positions[:, :axes] < lower[:axes]) | (self.positions[:, :axes] > upper[:axes]),
-                             axis=1)
-            gone |= outside
-        if not gone.any():
+        else:
+            lower = upper = np.zeros(3)
+            axes = 0
+        gone = np.empty(self.count, dtype=np.bool_)
+        if not removal_mask(self.fuel, self.temperature, air_temperature, self.age, self.positions,
+                            self.burnt_fraction * self.initial_fuel, self.removal_excess_temperature, self.max_age,
+                            np.ascontiguousarray(lower, dtype=np.float64),
+                            np.ascontiguousarray(upper, dtype=np.float64), axes, gone):
             return
         energy = self.mass[gone] * self.specific_heat * (self.temperature[gone] - self.ambient_temperature)
         if self.feedback:

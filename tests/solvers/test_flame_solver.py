@@ -2,6 +2,7 @@
 import math
 from types import SimpleNamespace
 
+import numba
 import numpy as np
 import pytest
 
@@ -174,6 +175,55 @@ def test_resume_is_bitwise():
         np.testing.assert_array_equal(np.asarray(c.state()[name]), np.asarray(value), err_msg=name)
     np.testing.assert_array_equal(air_a.temperature, air_c.temperature)
     np.testing.assert_array_equal(air_a.u, air_c.u)
+
+
+def _hot_block(air, side=20, spacing=0.02, seed=3):
+    """A 3D FlameSolver holding side^3 burning particles on a jittered lattice, nothing to emit."""
+    rng = np.random.default_rng(seed)
+    axis = (np.arange(side) - (side - 1) / 2) * spacing
+    positions = np.stack([m.ravel() for m in np.meshgrid(axis, axis + 0.3, axis, indexing="ij")], axis=1)
+    positions += rng.uniform(-0.1, 0.1, positions.shape) * spacing
+    n = positions.shape[0]
+    flame = FlameSolver(dimension=3, air=air, particle_spacing=spacing, max_age=1e9)
+    temperature = rng.uniform(900.0, 1600.0, n)
+    flame.load_state({
+        "positions": positions, "velocities": rng.normal(scale=0.2, size=(n, 3)),
+        "mass": np.full(n, flame.rest_density(1500.0) * spacing ** 3), "temperature": temperature,
+        "fuel": np.full(n, 0.5 * flame.initial_fuel), "age": np.zeros(n), "ids": np.arange(n, dtype=np.uint64),
+        "flame": np.zeros(n), "density": np.ones(n), "time": 0.0, "next_id": n, "max_acceleration": 9.81,
+        "heat_emitted": 0.0, "heat_released": 0.0, "heat_radiated": 0.0, "heat_to_grid": 0.0, "heat_lost": 0.0,
+        "momentum_to_grid": np.zeros(3)})
+    return flame
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs NUMBA_NUM_THREADS >= 2")
+def test_steps_are_bitwise_identical_on_one_and_two_threads():
+    """Enough particles (8000 > PARALLEL_MIN) for the parallel pair passes, coupled to a feedback grid."""
+    from ember_bake.kernels.sph import PARALLEL_MIN
+    from ember_bake.kernels.staggered import face_shapes
+
+    runs = []
+    previous = numba.get_num_threads()
+    try:
+        for threads in (1, 2):
+            numba.set_num_threads(threads)
+            cells, dx = (16, 24, 16), 0.04
+            u, v, w = (np.zeros(s) for s in face_shapes(cells))
+            air = SimpleNamespace(u=u, v=v, w=w, temperature=np.full(cells, 300.0), origin=(-0.32, 0.0, -0.32),
+                                  dx=dx, rho_air=1.2, c_p=1005.0)
+            flame = _hot_block(air)
+            assert flame.count > PARALLEL_MIN
+            for _ in range(4):
+                flame.step(flame.stable_dt())
+            runs.append((flame.state(), air))
+    finally:
+        numba.set_num_threads(previous)
+    (a, air_a), (b, air_b) = runs
+    for name, value in a.items():
+        np.testing.assert_array_equal(np.asarray(b[name]), np.asarray(value), err_msg=name)
+    for name in ("u", "v", "w", "temperature"):
+        np.testing.assert_array_equal(getattr(air_b, name), getattr(air_a, name), err_msg=name)
+    assert a["heat_to_grid"] != 0.0 and np.any(a["velocities"] != 0.0)
 
 
 def test_step_subcycles_within_max_dt_and_reports_stats():
