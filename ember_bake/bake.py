@@ -515,15 +515,17 @@ class Baker:
                         archive.append_frame(frame, now, points)
                     if flame_points is not None:
                         flame_points.append_frame(frame, now, _flame_points(solvers.flame))
-                    due = ((frame - scene.scene.frame_start + 1) % scene.output.checkpoint_every == 0
-                           or frame == self.last_frame or stop.signal_number is not None)
-                    if due:
-                        self._save_state(solvers, frame, now)
                     record = FrameRecord(frame=frame, time=now, substeps=substeps, ember_steps=ember_steps,
                                          wall_s=wallclock.perf_counter() - frame_started, embers_alive=alive,
                                          stats=solvers.stats())
                     records.append(record)
-                    self._record_frame(record, files, state_saved=due)
+                    # The journal first: a saved state must never be ahead of it (a kill between the two
+                    # would resume after a frame the manifest does not list).
+                    self._record_frame(record, files)
+                    if ((frame - scene.scene.frame_start + 1) % scene.output.checkpoint_every == 0
+                            or frame == self.last_frame or stop.signal_number is not None):
+                        self._save_state(solvers, frame, now)
+                        self.manifest["state_frame"] = frame
                     if self.reporter:
                         self.reporter.frame(record)
                     if stop.signal_number is not None:
@@ -593,7 +595,7 @@ class Baker:
                 frames[str(entry.pop("frame"))] = entry
         return frames
 
-    def _record_frame(self, record: FrameRecord, files: dict, state_saved: bool) -> None:
+    def _record_frame(self, record: FrameRecord, files: dict) -> None:
         """Journal the frame at once (O(1) per frame); rewrite the whole manifest at most every
         MANIFEST_INTERVAL_S seconds and at the end, so a 10 000-frame bake does not spend its time there."""
         entry = {"time": record.time, "wall_s": round(record.wall_s, 6), "substeps": record.substeps,
@@ -601,8 +603,6 @@ class Baker:
         self.manifest["frames"][str(record.frame)] = entry
         self._journal.write(json.dumps({"frame": record.frame, **entry}) + "\n")
         self._journal.flush()
-        if state_saved:
-            self.manifest["state_frame"] = record.frame
         if wallclock.monotonic() - self._manifest_written >= MANIFEST_INTERVAL_S:
             self._write_manifest()
 

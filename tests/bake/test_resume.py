@@ -207,3 +207,21 @@ def test_an_archive_behind_the_state_resumes_from_the_previous_state(scene_path,
         assert int(state["meta/frame"]) == 6
     bake(scene_path, tmp_path, "--resume")
     assert_same_bake(reference, tmp_path)
+
+
+def test_a_frame_is_journaled_before_its_state_is_saved(scene_path, tmp_path, monkeypatch):
+    """A kill right after a state is saved must not lose the frame from the manifest: a resume continues after
+    the state's frame, so that frame has to be in the journal already."""
+    from ember_bake import bake as bake_module
+    from ember_bake.scene import load_scene
+
+    checked = []
+    save = bake_module.Baker._save_state
+
+    def save_after_checking(self, solvers, frame, sim_time):
+        checked.append((frame, str(frame) in self._read_journal()))
+        save(self, solvers, frame, sim_time)
+
+    monkeypatch.setattr(bake_module.Baker, "_save_state", save_after_checking)
+    bake_module.Baker(load_scene(scene_path), out_dir=tmp_path, frames=(1, 3)).run()
+    assert checked == [(1, True), (2, True), (3, True)]
