@@ -5,8 +5,8 @@ fit of Wyman, Sloan & Shirley 2013, "Simple Analytic Approximations to the CIE X
 Functions", JCGT 2(2)), then XYZ -> linear sRGB (IEC 61966-2-1 matrix, D65 white). The colour is
 normalised to its largest component = 1 (negative components from out-of-gamut chromaticities clipped to
 0), the hue a shader multiplies by an intensity; the luminance itself is given separately in cd/m^2
-(683 lm/W x the integral of B_lambda ybar), which rises about 50x from 1000 K to 1200 K. The fit puts the 1000 K chromaticity
-within 0.011 of the CIE tables (its far-red tail), 2000 K within 0.003.
+(683 lm/W x the integral of B_lambda ybar), which rises about 50x from 1000 K to 1200 K. The fit puts the
+1000 K chromaticity within 0.011 of the CIE tables (its far-red tail), 2000 K within 0.003.
 """
 import numpy as np
 

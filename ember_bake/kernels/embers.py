@@ -946,8 +946,9 @@ def advance_embers(*, u, v, w, origin, dx, position, velocity, diameter, birth_d
     (N,) int8; ``parameters`` from :func:`pack_parameters`; obstacles from :func:`obstacle_arrays`. Arrays of
     options that are off are never touched: ``spin`` (no rotation), ``turbulence`` (no dispersion) and
     ``contact`` (no ground, no obstacles) may then be one-row placeholders, and ``birth_diameter`` may be
-    ``diameter`` itself (no burning: the diameter never changes). ``dt`` (s) for all, or ``dt_each`` (stop - start,) for per-ember steps (newborns). Returns the number
-    of contacts. ``air_temperature`` a cell-centred K field (used by physical cooling when flagged).
+    ``diameter`` itself (no burning: the diameter never changes). ``dt`` (s) for all, or ``dt_each``
+    (stop - start,) for per-ember steps (newborns). Returns the number of contacts. ``air_temperature`` a
+    cell-centred K field (used by physical cooling when flagged).
 
     The paper model (:func:`is_paper_model`) runs its own branch-free kernel unless ``general`` is set.
     """

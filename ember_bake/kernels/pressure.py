@@ -165,7 +165,8 @@ def _residual(b, x, wx, wy, wz, diag, regular, c, r):
                 for k in (0, nz - 1):
                     ax = _general_ax(x, wx, wy, wz, diag, i, j, k, nx, ny, nz)
                     r[i, j, k] = b[i, j, k] - ax if diag[i, j, k] > 0.0 else 0.0
-                xc, xm, xp, ym, yp, bb, o = x[i, j], x[i - 1, j], x[i + 1, j], x[i, j - 1], x[i, j + 1], b[i, j], r[i, j]
+                xc, xm, xp, ym, yp = x[i, j], x[i - 1, j], x[i + 1, j], x[i, j - 1], x[i, j + 1]
+                bb, o = b[i, j], r[i, j]
                 for k in range(1, nz - 1):
                     o[k] = bb[k] - (d6 * xc[k] - c * (xm[k] + xp[k] + ym[k] + yp[k] + xc[k - 1] + xc[k + 1]))
             else:
@@ -204,7 +205,8 @@ def _jacobi(x, b, wx, wy, wz, diag, regular, c, omega, out):
                         out[i, j, k] = x[i, j, k] + omega * (b[i, j, k] - ax) / d
                     else:
                         out[i, j, k] = 0.0
-                xc, xm, xp, ym, yp, bb, o = x[i, j], x[i - 1, j], x[i + 1, j], x[i, j - 1], x[i, j + 1], b[i, j], out[i, j]
+                xc, xm, xp, ym, yp = x[i, j], x[i - 1, j], x[i + 1, j], x[i, j - 1], x[i, j + 1]
+                bb, o = b[i, j], out[i, j]
                 for k in range(1, nz - 1):
                     ax = d6 * xc[k] - c * (xm[k] + xp[k] + ym[k] + yp[k] + xc[k - 1] + xc[k + 1])
                     o[k] = xc[k] + step * (bb[k] - ax)
@@ -343,7 +345,7 @@ def _coarse_weights(wx, wy, wz, cx, cy, cz, cwx, cwy, cwz):
     fx, fy, fz = cx + 1, cy + 1, cz + 1  # coarsening factors (1 or 2)
     mx, my, mz = cwy.shape[0], cwx.shape[1], cwx.shape[2]
     nx, ny, nz = wy.shape[0], wx.shape[1], wx.shape[2]
-    for I in nb.prange(mx + 1):
+    for I in nb.prange(mx + 1):  # noqa: E741 - capitals index the coarse grid
         i = min(I * fx, nx)
         for J in range(my):
             for K in range(mz):
@@ -352,7 +354,7 @@ def _coarse_weights(wx, wy, wz, cx, cy, cz, cwx, cwy, cwz):
                     for k in range(K * fz, min(K * fz + fz, nz)):
                         s += wx[i, j, k]
                 cwx[I, J, K] = s / fx
-    for I in nb.prange(mx):
+    for I in nb.prange(mx):  # noqa: E741
         for J in range(my + 1):
             j = min(J * fy, ny)
             for K in range(mz):

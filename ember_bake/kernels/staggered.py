@@ -6,7 +6,8 @@ Convention (SI units, +y is up, gravity is (0, -g, 0)):
 - Cell-centred fields (temperature, density, pressure, ...) have shape ``(nx, ny, nz)``; the centre of
   cell ``(i, j, k)`` is ``origin + (i + 1/2, j + 1/2, k + 1/2) * dx``.
 - Face velocities (m/s): ``u`` has shape ``(nx + 1, ny, nz)`` and lives at ``origin + (i, j + 1/2, k + 1/2) dx``;
-  ``v`` ``(nx, ny + 1, nz)`` at ``(i + 1/2, j, k + 1/2) dx``; ``w`` ``(nx, ny, nz + 1)`` at ``(i + 1/2, j + 1/2, k) dx``.
+  ``v`` ``(nx, ny + 1, nz)`` at ``(i + 1/2, j, k + 1/2) dx``;
+  ``w`` ``(nx, ny, nz + 1)`` at ``(i + 1/2, j + 1/2, k) dx``.
 - A 2D scene is the same grid with ``nz = 1`` and ``w`` identically zero (shape ``(nx, ny, 2)``); its plane is
   ``z = 0`` (so ``origin[2] = -dx/2``). Every kernel handles ``nz = 1`` through the same code path.
 

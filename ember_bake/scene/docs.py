@@ -40,7 +40,8 @@ def _section_markdown(section: Section, path: str, out: list) -> None:
         out.append("| key | " + " | ".join(f"`{c}`" for c in choices) + " |")
         out.append("|---|" + "---|" * len(choices))
         for dotted in keys:
-            out.append(f"| `{path}.{dotted}` | " + " | ".join(_value_text(table[c].get(dotted)) for c in choices) + " |")
+            values = " | ".join(_value_text(table[c].get(dotted)) for c in choices)
+            out.append(f"| `{path}.{dotted}` | {values} |")
         out.append("")
     if section.keys:
         out.append("| key | type | default | unit | description |")

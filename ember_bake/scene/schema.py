@@ -107,8 +107,8 @@ class Key:
             return number
         if self.type in ("vec", "vec3"):
             want = 3 if self.type == "vec3" else dimension
-            if (want == 2 and isinstance(value, (list, tuple)) and len(value) == 3 and isinstance(value[2], (int, float))
-                    and not isinstance(value[2], bool) and value[2] == 0):
+            if (want == 2 and isinstance(value, (list, tuple)) and len(value) == 3
+                    and isinstance(value[2], (int, float)) and not isinstance(value[2], bool) and value[2] == 0):
                 value = value[:2]  # a resolved 2D vector carries z = 0
             if not isinstance(value, (list, tuple)) or len(value) != want:
                 raise Problem(path, f"{value!r} is not a list of {want} numbers"

@@ -422,8 +422,8 @@ class AirSolver:
         t_clamped = air_ops.clamp_range(field=self.temperature, lo=MIN_TEMPERATURE, hi=self.max_temperature)
         if t_clamped:
             self._acc["temperature_clamped"] += t_clamped
-            self._warn_once("temperature", f"air temperature clamped to {MIN_TEMPERATURE:g}..{self.max_temperature:g} K "
-                                           f"({t_clamped} cells at t = {self.time:.4g} s)")
+            self._warn_once("temperature", f"air temperature clamped to {MIN_TEMPERATURE:g}.."
+                                           f"{self.max_temperature:g} K ({t_clamped} cells at t = {self.time:.4g} s)")
         # 4. forces
         if self.buoyancy != 0.0 or (self.smoke is not None and self.smoke_weight != 0.0):
             air_ops.add_buoyancy(v=v, temperature=self.temperature, smoke=self.smoke,

@@ -182,7 +182,8 @@ class FlameSolver:
     """
 
     def __init__(self, *, dimension: int = 3, sources=(), seed: int = 0, air=None, floor: float | None = None,
-                 ambient_temperature: float = 300.0, particle_spacing: float | None = None, smoothing_ratio: float | None = None,
+                 ambient_temperature: float = 300.0, particle_spacing: float | None = None,
+                 smoothing_ratio: float | None = None,
                  gas_density: float = 1.2, thermal_expansion: bool = True, sound_speed: float = 8.0,
                  viscosity: float = 1e-4, artificial_viscosity: float = 0.1, thermal_diffusivity: float = 2e-4,
                  specific_heat: float = 1200.0, heat_of_combustion: float = 1.5e7,
@@ -507,7 +508,8 @@ class FlameSolver:
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, FLAME_STREAM, block]))
         times, points, velocities = [], [], []
         for source, rate, speed in zip(self.sources, self._rates, self._speeds):
-            count = int(math.floor(rate * (block + 1) * EMISSION_BLOCK)) - int(math.floor(rate * block * EMISSION_BLOCK))
+            count = (int(math.floor(rate * (block + 1) * EMISSION_BLOCK))
+                     - int(math.floor(rate * block * EMISSION_BLOCK)))
             if count <= 0:
                 continue
             # stratified birth times: one per 1/count of the block, jittered

@@ -249,7 +249,8 @@ def test_sort_keys_and_gather(cells):
     assert 0 <= keys.min() and keys.max() < K.sort_key_count(cells)
     assert len(np.unique(keys)) > 0.5 * min(len(slots), np.prod(cells))  # distinct cells, distinct keys
     order = slots[np.argsort(keys, kind="stable")]
-    arrays = (position.copy(), rng.random(6000), np.arange(6000, dtype=np.uint64), (np.arange(6000) % 3).astype(np.int8))
+    arrays = (position.copy(), rng.random(6000), np.arange(6000, dtype=np.uint64),
+              (np.arange(6000) % 3).astype(np.int8))
     for array in arrays:
         for rows in (order, order[:100]):  # the parallel kernel and the small-count path
             out = K.gathered(array, rows)

@@ -11,7 +11,8 @@ def run(scene) -> list:
                 problems.append(Problem(
                     f"flame.sources[{index}].center",
                     f"{list(source.center[:scene.dimension])} m lies outside the domain "
-                    f"{[round(v, 6) for v in lower[:scene.dimension]]}..{[round(v, 6) for v in upper[:scene.dimension]]} m"))
+                    f"{[round(v, 6) for v in lower[:scene.dimension]]}.."
+                    f"{[round(v, 6) for v in upper[:scene.dimension]]} m"))
                 break
     template = scene.output.vdb
     frame_count = scene.scene.frame_end - scene.scene.frame_start + 1
