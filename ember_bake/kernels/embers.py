@@ -28,6 +28,7 @@ paper's T^{n+1} = (1 - k)(T^n - T_s) + T_s at its own step, independent of dt at
 ``COOLING_PHYSICAL`` convection (Ranz-Marshall Nu = 2 + 0.6 Re^1/2 Pr^1/3) plus radiation eps sigma (T^4 - T_s^4),
 linearised about the current T and integrated exponentially (stable for any dt).
 """
+import decimal
 import math
 
 import numba as nb
@@ -115,7 +116,7 @@ PARAMETER_COUNT = 44
 # cycles. With x = 2^e m (m in [1, 2)) and m in the POWER_INTERVALS-th interval around its centre c,
 #     x^p = 2^(p e) c^p (1 + s)^p,   s = (m - c) / c,  |s| < 1 / (2 POWER_INTERVALS),
 # the two factors from tables and (1 + s)^p by its binomial series to s^8 (first dropped term < 1e-18).
-# Tables from long-double arithmetic; the result is within 3 ulp of the correctly rounded value
+# Tables from 40-digit decimal arithmetic; the result is within 3 ulp of the correctly rounded value
 # (tests/kernels/test_ember_kernels.py) at 2.5x the speed.
 SCHILLER_NAUMANN_EXPONENT = 0.687
 POWER_INTERVALS_BITS = 6
@@ -123,18 +124,27 @@ POWER_INTERVALS = 1 << POWER_INTERVALS_BITS
 
 
 def _power_tables(exponent):
-    long = np.longdouble
-    p = long(exponent)
-    centres = [long(1) + (long(j) + long(0.5)) / long(POWER_INTERVALS) for j in range(POWER_INTERVALS)]
-    centre_power = np.array([np.power(c, p) for c in centres]).astype(np.float64)
-    inverse_centre = np.array([long(1) / c for c in centres]).astype(np.float64)
-    # every biased exponent a float64 has (0 and subnormals read as 2^-1023 m, harmless: they give x^p < 1e-210)
-    binade_power = np.array([np.power(long(2), p * long(e)) for e in range(-1023, 1025)]).astype(np.float64)
-    series = [long(1)]
-    for k in range(1, 9):
-        series.append(series[-1] * (p - long(k - 1)) / long(k))
-    return (centre_power, inverse_centre, np.array(centres).astype(np.float64), binade_power,
-            np.array(series).astype(np.float64))
+    # 40-digit decimal arithmetic (7 ms), each entry then rounded once to float64: the same tables on every
+    # platform, whatever its long double.
+    with decimal.localcontext() as context:
+        context.prec = 40
+        p = decimal.Decimal(exponent)  # the float64 exponent, exactly
+        step = decimal.Decimal(2) ** p
+        value = (1 / step) ** 1023
+        binade_power = []  # 2^(p e) for every biased exponent a float64 has (0 and subnormals read as
+        for _ in range(2048):  # 2^-1023 m: harmless, they give x^p < 1e-210)
+            binade_power.append(float(value))
+            value *= step
+        centres = [1 + (decimal.Decimal(j) + decimal.Decimal("0.5")) / POWER_INTERVALS
+                   for j in range(POWER_INTERVALS)]
+        centre_power = [float(c ** p) for c in centres]
+        inverse_centre = [float(1 / c) for c in centres]
+        series = [decimal.Decimal(1)]
+        for k in range(1, 9):
+            series.append(series[-1] * (p - (k - 1)) / k)
+    return tuple(np.array(values, dtype=np.float64) for values in
+                 (centre_power, inverse_centre, [float(c) for c in centres], binade_power,
+                  [float(c) for c in series]))
 
 
 (_POWER_CENTRE_POWER, _POWER_INVERSE_CENTRE, _POWER_CENTRE, _POWER_BINADE,
