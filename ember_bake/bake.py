@@ -27,12 +27,15 @@ import numpy as np
 from ember_bake.errors import CacheError, Interrupted, SceneError, SimulationError
 from ember_bake.io.atomic import atomic_write
 from ember_bake.io.manifest import (
+    JOURNAL_NAME,
     MANIFEST_NAME,
     MANIFEST_SCHEMA,
     MANIFEST_VERSION,
+    STATE_DIR,
     directory_bytes,
     file_sha256,
     library_versions,
+    read_journal,
     read_manifest,
     write_json_atomic,
 )
@@ -41,10 +44,8 @@ from ember_bake.kernels.threads import threads_for
 log = logging.getLogger("ember_bake.bake")
 
 MAX_SUBSTEPS_PER_FRAME = 100_000
-STATE_DIR = ".ember-bake"
 STATE_NAME = "state.npz"
 PREVIOUS_STATE_NAME = "state.previous.npz"
-JOURNAL_NAME = "frames.jsonl"
 MANIFEST_INTERVAL_S = 2.0
 RESOLVED_SCENE_NAME = "scene.resolved.yaml"
 # Units of the per-point attributes the ember solver may write (the archive records them).
@@ -559,7 +560,7 @@ class Baker:
         frames = {}
         if previous is not None and resume_frame is not None:
             frames = dict(previous.get("frames", {}))
-            frames.update(self._read_journal())
+            frames.update(read_journal(self.out_dir))
             frames = {key: frames[key] for key in sorted(frames, key=int) if int(key) <= resume_frame}
         self.journal_path.parent.mkdir(exist_ok=True)
         lines = "".join(json.dumps({"frame": int(key), **value}) + "\n" for key, value in frames.items())
@@ -582,18 +583,6 @@ class Baker:
             "embers_archive": self.scene.output.embers if self.scene.embers.model != "none" else None,
             "status": "running", "state_frame": resume_frame, "frames": frames,
         }
-
-    def _read_journal(self) -> dict:
-        """Frame records from the journal; a line cut short by a kill is ignored."""
-        frames = {}
-        if self.journal_path.exists():
-            for line in self.journal_path.read_text(encoding="utf-8").splitlines():
-                try:
-                    entry = json.loads(line)
-                except ValueError:
-                    continue
-                frames[str(entry.pop("frame"))] = entry
-        return frames
 
     def _record_frame(self, record: FrameRecord, files: dict) -> None:
         """Journal the frame at once (O(1) per frame); rewrite the whole manifest at most every

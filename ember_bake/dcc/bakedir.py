@@ -1,9 +1,9 @@
 """One bake directory as the DCC exporters see it: the manifest's frames, the volume of each frame, the ember
 archive, the time sampling and the simulation domain.
 
-Everything here only reads (``ember_bake.io``): the manifest names the complete frames, the volume template and
-the archive; the first volume's metadata gives the grid geometry (cells, voxel size, the simulation origin and the
-file's up axis).
+Everything here only reads (``ember_bake.io``): the manifest (with the frame journal of a running bake) names the
+complete frames, the volume template and the archive; the first volume's metadata gives the grid geometry (cells,
+voxel size, the simulation origin and the file's up axis).
 """
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import numpy as np
 
 from ember_bake.errors import CacheError
 from ember_bake.io import paths
-from ember_bake.io.manifest import MANIFEST_NAME, read_manifest
+from ember_bake.io.manifest import MANIFEST_NAME, complete_frames, read_manifest
 
 
 @dataclass
@@ -63,7 +63,7 @@ def open_bake(directory) -> Bake:
     if manifest is None:
         raise CacheError(f"{directory}: no {MANIFEST_NAME} (not a bake directory; bake with `ember-bake bake "
                          f"SCENE --out {directory}`)")
-    frames_info = manifest.get("frames") or {}
+    frames_info = complete_frames(directory, manifest)
     frames = sorted(int(f) for f in frames_info)
     if not frames:
         raise CacheError(f"{directory}: the bake has no complete frame yet")

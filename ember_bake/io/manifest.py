@@ -1,8 +1,9 @@
 """The bake manifest: what was baked, from which scene, with which versions, and which frames are complete.
 
-One JSON file beside the caches, rewritten atomically after every frame, so a reader (or ``--resume``) can
-trust whatever it says. A frame is listed only once its volume, its ember sample and (where due) the solver
-state are on disk.
+One JSON file beside the caches, rewritten atomically (at most every 2 s while a bake runs, and at its end), so
+a reader (or ``--resume``) can trust whatever it says. Beside it the frame journal, ``.ember-bake/frames.jsonl``,
+gets each frame's line as soon as its volume and ember sample are on disk: :func:`complete_frames` merges the two,
+which is what a reader following a running bake needs.
 """
 from __future__ import annotations
 
@@ -18,6 +19,8 @@ from ember_bake.io.atomic import atomic_write
 MANIFEST_NAME = "manifest.json"
 MANIFEST_SCHEMA = "ember-bake/manifest"
 MANIFEST_VERSION = 1
+STATE_DIR = ".ember-bake"
+JOURNAL_NAME = "frames.jsonl"
 
 
 def write_json_atomic(path: Path, data) -> None:
@@ -83,3 +86,29 @@ def read_manifest(directory: Path) -> dict | None:
     if data.get("schema") != MANIFEST_SCHEMA:
         raise CacheError(f"{path}: not an ember-bake manifest (schema {data.get('schema')!r})")
     return data
+
+
+def read_journal(directory: Path) -> dict:
+    """Frame records (frame string -> entry) from the journal of the bake in ``directory``; {} without one. A
+    line cut short by a kill is ignored."""
+    path = Path(directory) / STATE_DIR / JOURNAL_NAME
+    frames = {}
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return frames
+    for line in text.splitlines():
+        try:
+            entry = json.loads(line)
+            frames[str(int(entry.pop("frame")))] = entry
+        except (ValueError, KeyError, TypeError, AttributeError):
+            continue
+    return frames
+
+
+def complete_frames(directory: Path, manifest: dict) -> dict:
+    """Every complete frame of the bake in ``directory``: the manifest's ``frames`` and the journal's newer
+    lines (a running bake journals each frame at once and rewrites the manifest only every 2 s)."""
+    frames = dict(manifest.get("frames") or {})
+    frames.update(read_journal(directory))
+    return frames

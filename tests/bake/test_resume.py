@@ -213,13 +213,14 @@ def test_a_frame_is_journaled_before_its_state_is_saved(scene_path, tmp_path, mo
     """A kill right after a state is saved must not lose the frame from the manifest: a resume continues after
     the state's frame, so that frame has to be in the journal already."""
     from ember_bake import bake as bake_module
+    from ember_bake.io.manifest import read_journal
     from ember_bake.scene import load_scene
 
     checked = []
     save = bake_module.Baker._save_state
 
     def save_after_checking(self, solvers, frame, sim_time):
-        checked.append((frame, str(frame) in self._read_journal()))
+        checked.append((frame, str(frame) in read_journal(self.out_dir)))
         save(self, solvers, frame, sim_time)
 
     monkeypatch.setattr(bake_module.Baker, "_save_state", save_after_checking)

@@ -14,6 +14,25 @@ import numpy as np
 ARCHIVE_SCHEMA = "ember_bake.EmberArchive"
 ARCHIVE_VERSION = 1
 MANIFEST_SCHEMA = "ember-bake/manifest"
+JOURNAL = os.path.join(".ember-bake", "frames.jsonl")
+
+
+def _journal_frames(directory):
+    """The frame journal's records (``ember_bake.io.manifest.read_journal``, repeated here: no ember_bake in
+    Blender): a running bake journals each frame at once and rewrites manifest.json only every 2 s."""
+    frames = {}
+    try:
+        with open(os.path.join(directory, JOURNAL), encoding="utf-8") as handle:
+            lines = handle.read().splitlines()
+    except OSError:
+        return frames
+    for line in lines:
+        try:
+            entry = json.loads(line)
+            frames[str(int(entry.pop("frame")))] = entry
+        except (ValueError, KeyError, TypeError, AttributeError):
+            continue  # a line cut short by a kill
+    return frames
 
 
 class BakeReadError(Exception):
@@ -59,7 +78,8 @@ def read_bake(manifest_path):
     if manifest.get("schema") != MANIFEST_SCHEMA:
         raise BakeReadError(f"{manifest_path} is not an ember-bake manifest")
     directory = os.path.dirname(manifest_path)
-    frames_info = manifest.get("frames") or {}
+    frames_info = dict(manifest.get("frames") or {})
+    frames_info.update(_journal_frames(directory))
     frames = sorted(int(f) for f in frames_info)
     if not frames:
         raise BakeReadError(f"{manifest_path}: the bake has no complete frame")
