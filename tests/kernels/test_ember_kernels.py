@@ -305,3 +305,27 @@ def test_paper_kernel_is_independent_of_the_slot_order(scheme):
         results.append({name: array[back] for name, array in arrays.items()})
     for name in start:
         np.testing.assert_array_equal(results[0][name], results[1][name], err_msg=name)
+
+
+@pytest.mark.parametrize("scheme", ["exponential", "exponential_midpoint"])
+def test_paper_kernel_vector_and_scalar_code_agree_bitwise(scheme):
+    """Three slots a call leaves the vectorised loops nothing but their scalar remainder; the whole range
+    runs (nearly) all vector code. Every ember must end the same either way."""
+    (u, v, w), origin, dx = swirl_air((16, 12, 16))
+    n = 1200
+    start = ember_arrays(n, np.random.default_rng(4), np.array(origin) - 0.1,
+                         np.array(origin) + np.array((16, 12, 16)) * dx + 0.1)
+    prm = K.pack_parameters(air_density=1.0, air_viscosity=2.1e-5, ember_density=500.0, drag_density="ember",
+                            scheme=scheme)
+    kinds, data = K.obstacle_arrays(())
+    results = []
+    for chunk in (n, 3):
+        arrays = {name: array.copy() for name, array in start.items()}
+        for step in range(4):
+            for first in range(0, n, chunk):
+                K.advance_embers(u=u, v=v, w=w, origin=origin, dx=dx, parameters=prm, obstacle_kind=kinds,
+                                 obstacle_data=data, step_index=step, dt=1e-3, start=first,
+                                 stop=min(first + chunk, n), **arrays)
+        results.append(arrays)
+    for name in start:
+        np.testing.assert_array_equal(results[0][name], results[1][name], err_msg=name)
