@@ -38,3 +38,22 @@ def test_example_scene_bakes_plausibly(config, tmp_path):
         assert np.all(points["temperature"] > scene.embers.extinction_temperature)
         assert np.all(points["temperature"] <= max(scene.embers.birth.temperature_max, 1200.0))
         assert np.isfinite(points["P"]).all()
+
+
+def test_physical_campfire_shows_the_papers_future_work(tmp_path):
+    """configs/campfire3d-physical.yaml: flakes burn and shrink, tumble, some loft above a metre while others
+    come to rest on the ground, still glowing."""
+    scene = load_scene(REPO / "configs" / "campfire3d-physical.yaml", quality="preview")
+    Baker(scene, out_dir=tmp_path, frames=(1001, 1030)).run()
+    archive = EmberArchiveReader(tmp_path / scene.output.embers)
+    points = archive.read_frame(1030)
+    born = archive.read_frame(1001)
+    assert len(points["ids"]) > 50
+    assert points["P"][:, 1].max() > 1.0  # lofted by the plume
+    resting = points["resting"] == 1
+    assert resting.sum() >= 5 and np.all(np.abs(points["P"][resting, 1]) < 0.01)  # on the ground
+    assert np.all(points["temperature"][resting] > scene.embers.extinction_temperature)  # smouldering
+    _, now, then = np.intersect1d(points["ids"], born["ids"], return_indices=True)
+    assert len(now) >= 3 and np.all(points["widths"][now] < 0.99 * born["widths"][then])  # burning shrinks them
+    assert np.all(points["spin_rate"] >= 0.0) and points["spin_rate"].max() > 1.0
+    np.testing.assert_allclose(np.linalg.norm(points["spin_axis"], axis=1), 1.0, rtol=1e-6)
