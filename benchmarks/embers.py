@@ -9,7 +9,8 @@ window is a whole number of those, so the sorting is paid for in the numbers. Ea
 CPU-time rate (``cpu_rate``: process CPU seconds per step, scaled to the row's thread count) and the load
 average: on a shared machine the wall rate measures the neighbours too.
 Target: >= 40e6 ember-steps/s for 1e6 embers on 2 cores. Also: the same at 32^3 and 256^3 (the cost should
-not depend on the grid beyond interpolation's cache misses) and the second-order scheme. Timings are noisy on
+not depend on the grid beyond interpolation's cache misses), the second-order scheme, and the general kernel
+with what `model: physical` turns on. Timings are noisy on
 a shared machine.
 """
 from __future__ import annotations
@@ -43,10 +44,17 @@ def make_air(resolution: int):
     return SimpleNamespace(u=u, v=v, w=w, origin=origin, dx=dx)
 
 
-def make_solver(count: int, air, *, scheme: str = "exponential", seed: int = 0) -> EmberSolver:
+# The general kernel's cost: what `embers.model: physical` turns on (physical drag, cooling and burning,
+# ground contacts).
+PHYSICAL = {"drag_density": "air", "cooling": "physical", "burning": True, "ground": True}
+
+
+def make_solver(count: int, air, *, scheme: str = "exponential", seed: int = 0, model: str = "paper"
+                ) -> EmberSolver:
     rng = np.random.default_rng(seed)
+    options = PHYSICAL if model == "physical" else {}
     solver = EmberSolver(air=air, dt=1e-3, extinction_temperature=10.0, surrounding_temperature=5.0,
-                         scheme=scheme, max_count=count)
+                         scheme=scheme, max_count=count, **options)
     positions = rng.uniform((-0.9, 0.1, -0.9), (0.9, 1.9, 0.9), size=(count, 3))
     births = {"ids": np.arange(count, dtype=np.uint64), "position": positions, "velocity": np.zeros((count, 3)),
               "diameter": np.full(count, solver.diameter), "temperature": rng.uniform(1100.0, 1200.0, count),
@@ -59,7 +67,7 @@ def make_solver(count: int, air, *, scheme: str = "exponential", seed: int = 0) 
 
 
 def ember_steps_per_second(count: int, resolution: int, threads: int, steps: int, scheme="exponential",
-                           detail=False):
+                           detail=False, model="paper"):
     """Best of three windows of ``steps`` steps (a multiple of SORT_EVERY includes its share of sorting).
 
     With ``detail`` returns (wall rate, CPU-time rate): the process CPU time per step scaled to ``threads``
@@ -67,7 +75,7 @@ def ember_steps_per_second(count: int, resolution: int, threads: int, steps: int
     code costs (it overstates the wall rate an idle machine gives by the parallel loop's spin-waiting, not
     understates it)."""
     air = make_air(resolution)
-    solver = make_solver(count, air, scheme=scheme)
+    solver = make_solver(count, air, scheme=scheme, model=model)
     previous = numba.get_num_threads()
     numba.set_num_threads(threads)
     try:
@@ -94,11 +102,12 @@ def _steps(count: int, quick: bool) -> int:
     return SORT_EVERY * (1 if quick or count >= 100_000 else 3)
 
 
-def _row(name, count, resolution, threads, scheme, steps):
-    rate, cpu_rate = ember_steps_per_second(count, resolution, threads, steps, scheme=scheme, detail=True)
+def _row(name, count, resolution, threads, scheme, steps, model="paper"):
+    rate, cpu_rate = ember_steps_per_second(count, resolution, threads, steps, scheme=scheme, detail=True,
+                                            model=model)
     return {"name": name, "value": rate, "unit": "ember-steps/s",
             "params": {"embers": count, "grid": f"{resolution}^3", "threads": threads, "scheme": scheme,
-                       "model": "paper", "cpu_rate": float(f"{cpu_rate:.4g}"),
+                       "model": model, "cpu_rate": float(f"{cpu_rate:.4g}"),
                        "load": round(os.getloadavg()[0], 2)}}
 
 
@@ -115,6 +124,8 @@ def run(quick: bool) -> list:
         rows.append(_row(f"embers.step.{big}.grid{resolution}", big, resolution, parallel, "exponential",
                          _steps(big, quick)))
     rows.append(_row(f"embers.step.{big}.midpoint", big, 128, parallel, "exponential_midpoint", _steps(big, quick)))
+    rows.append(_row(f"embers.step.{big}.physical", big, 128, parallel, "exponential", _steps(big, quick),
+                     model="physical"))
     return rows
 
 

@@ -425,9 +425,10 @@ def _collide(pos, vel, p, radius, prm, obstacle_kind, obstacle_data, x0, y0, z0)
 @nb.njit(inline="always", cache=True)
 def _advance_one(p, dt, u, v, w, air_temperature, ox, oy, oz, dx, pos, vel, diameter, birth_diameter,
                  temperature, age, spin, turbulence, ids, status, contact, prm, obstacle_kind, obstacle_data,
-                 step_index, paper_decay):
-    """Advance ember ``p`` by ``dt`` seconds; ``paper_decay`` = exp(-lambda dt) of the paper cooling (hoisted
-    out of the loop: one exponential less per ember). See the module docstring for the equations."""
+                 step_index, paper_decay, schmidt_cbrt, prandtl_cbrt):
+    """Advance ember ``p`` by ``dt`` seconds; ``paper_decay`` = exp(-lambda dt) of the paper cooling and
+    ``schmidt_cbrt``, ``prandtl_cbrt`` = Sc^1/3, Pr^1/3 are hoisted out of the loop (a libm call each less per
+    ember). See the module docstring for the equations."""
     dispersion = prm[P_DISPERSION] != 0.0
     three_d = prm[P_DIMENSION] > 2.5
     ember_id = ids[p]
@@ -470,14 +471,14 @@ def _advance_one(p, dt, u, v, w, air_temperature, ox, oy, oz, dx, pos, vel, diam
     burn_rate = 0.0
     if burning:
         # d^2-law with convective (film-theory) enhancement: d(d^2)/dt = -K0 Sh/2, Sh = 2 + 0.6 Re^1/2 Sc^1/3.
-        burn_rate = prm[P_BURNING_RATE] * (1.0 + 0.3 * math.sqrt(reynolds) * prm[P_SCHMIDT] ** (1.0 / 3.0))
+        burn_rate = prm[P_BURNING_RATE] * (1.0 + 0.3 * math.sqrt(reynolds) * schmidt_cbrt)
     if int(prm[P_COOLING]) == COOLING_PAPER:
         temperature[p] = t_s + (t_p - t_s) * paper_decay
     else:
         t_air = t_s
         if prm[P_CONVECT_TO_AIR] != 0.0:
             t_air = _sample_cell(air_temperature, x, y, z, ox, oy, oz, dx, 0.5, 0.5, 0.5)
-        nusselt = 2.0 + 0.6 * math.sqrt(reynolds) * prm[P_PRANDTL] ** (1.0 / 3.0)
+        nusselt = 2.0 + 0.6 * math.sqrt(reynolds) * prandtl_cbrt
         h_conv = nusselt * prm[P_AIR_CONDUCTIVITY] / d  # W/(m^2 K)
         # eps sigma (T^4 - T_s^4) = h_rad (T - T_s), h_rad frozen at the current T (exact at T = T_s).
         h_rad = prm[P_EMISSIVITY] * STEFAN_BOLTZMANN * (t_p + t_s) * (t_p * t_p + t_s * t_s)
@@ -550,6 +551,8 @@ def _advance_range(u, v, w, air_temperature, ox, oy, oz, dx, pos, vel, diameter,
     per_ember = dt_each.shape[0] > 0
     cooling_rate = prm[P_COOLING_RATE]
     shared_decay = math.exp(-cooling_rate * dt)
+    schmidt_cbrt = prm[P_SCHMIDT] ** (1.0 / 3.0)
+    prandtl_cbrt = prm[P_PRANDTL] ** (1.0 / 3.0)
     contacts = 0
     for p in nb.prange(start, stop):
         if status[p] == ALIVE:
@@ -560,7 +563,8 @@ def _advance_range(u, v, w, air_temperature, ox, oy, oz, dx, pos, vel, diameter,
                 decay = math.exp(-cooling_rate * step)
             contacts += _advance_one(p, step, u, v, w, air_temperature, ox, oy, oz, dx, pos, vel, diameter,
                                      birth_diameter, temperature, age, spin, turbulence, ids, status, contact,
-                                     prm, obstacle_kind, obstacle_data, step_index, decay)
+                                     prm, obstacle_kind, obstacle_data, step_index, decay, schmidt_cbrt,
+                                     prandtl_cbrt)
     return contacts
 
 
