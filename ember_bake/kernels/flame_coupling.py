@@ -11,8 +11,8 @@ Relaxations are integrated exactly over a step (unconditionally stable):
     T' = T_air + (T - T_air) exp(-dt / tau_heat)          heat to the grid          Q = m c_p (T - T')
 
 and the grid receives ``-J`` on the u, v, w faces (as a velocity change ``-J / (rho_air dx^d)``) and ``+Q`` in
-the cells (as ``Q / (rho_air c_p dx^d)``), written straight into the air's arrays. The loops scatter serially (no
-atomics), so results are deterministic.
+the cells (as ``Q / (rho_air c_p dx^d)``), written straight into the air's arrays. Each field is scattered by one
+thread, the particles in index order (no atomics), so results are deterministic on any thread count.
 """
 from __future__ import annotations
 
@@ -68,19 +68,44 @@ def _decays(dt, drag_time, heat_time):
     return decay_v, decay_t
 
 
-@nb.njit(cache=True)
+@nb.njit(parallel=True, cache=True)
 def relax(velocities, mass, temperature, air_velocity, air_temperature, dt, drag_time, heat_time, specific_heat,
           particle_impulse, particle_heat):
     """The drag and heat relaxation of :func:`relax_and_scatter` (the same arithmetic) toward an air that takes
     no feedback: updates ``velocities`` and ``temperature`` and writes ``particle_impulse`` J and
-    ``particle_heat`` Q, but scatters nothing."""
+    ``particle_heat`` Q, but scatters nothing. Parallel over the particles (each one on its own)."""
     decay_v, decay_t = _decays(dt, drag_time, heat_time)
-    for p in range(velocities.shape[0]):
+    for p in nb.prange(velocities.shape[0]):
         _relax_one(p, velocities, mass, temperature, air_velocity, air_temperature, decay_v, decay_t,
                    specific_heat, particle_impulse, particle_heat)
 
 
-@nb.njit(cache=True)
+@nb.njit(parallel=True, cache=True)
+def _scatter_exchange(positions, particle_impulse, particle_heat, ox, oy, oz, dx, u, v, w, grid_temperature,
+                      inv_face_mass, inv_cell_heat, scatter_w):
+    # One field per parallel iteration, every particle in index order: each field's sums have one order
+    # whatever the thread count, and no two threads write the same array.
+    for field in nb.prange(4):
+        if field == 2 and not scatter_w:
+            continue
+        for p in range(positions.shape[0]):
+            x = positions[p, 0]
+            y = positions[p, 1]
+            z = positions[p, 2]
+            if field == 0:
+                scatter_trilinear(u, -particle_impulse[p, 0] * inv_face_mass, x, y, z, ox, oy, oz, dx,
+                                  0.0, 0.5, 0.5)
+            elif field == 1:
+                scatter_trilinear(v, -particle_impulse[p, 1] * inv_face_mass, x, y, z, ox, oy, oz, dx,
+                                  0.5, 0.0, 0.5)
+            elif field == 2:
+                scatter_trilinear(w, -particle_impulse[p, 2] * inv_face_mass, x, y, z, ox, oy, oz, dx,
+                                  0.5, 0.5, 0.0)
+            else:
+                scatter_trilinear(grid_temperature, particle_heat[p] * inv_cell_heat, x, y, z, ox, oy, oz, dx,
+                                  0.5, 0.5, 0.5)
+
+
 def relax_and_scatter(positions, velocities, mass, temperature, air_velocity, air_temperature, dt, drag_time,
                       heat_time, specific_heat, ox, oy, oz, dx, u, v, w, grid_temperature, inv_face_mass,
                       inv_cell_heat, scatter_w, particle_impulse, particle_heat):
@@ -90,20 +115,13 @@ def relax_and_scatter(positions, velocities, mass, temperature, air_velocity, ai
     velocities ``u, v, w`` (``inv_face_mass`` = 1 / (rho_air dx^d), 1/kg; ``scatter_w`` False in 2D, where w
     stays 0) and ``Q * inv_cell_heat`` to ``grid_temperature`` (``inv_cell_heat`` = 1 / (rho_air c_p dx^d), K/J).
     Writes each particle's J (N s; N s/m in 2D) into ``particle_impulse`` (N, 3) and Q (J; J/m in 2D) into
-    ``particle_heat``. ``drag_time`` / ``heat_time`` (s) <= 0 disables that exchange.
+    ``particle_heat``. ``drag_time`` / ``heat_time`` (s) <= 0 disables that exchange. The relaxation runs in
+    parallel over the particles, the scatter over the four fields; the bits do not depend on the thread count.
     """
-    decay_v, decay_t = _decays(dt, drag_time, heat_time)
-    for p in range(positions.shape[0]):
-        x = positions[p, 0]
-        y = positions[p, 1]
-        z = positions[p, 2]
-        q = _relax_one(p, velocities, mass, temperature, air_velocity, air_temperature, decay_v, decay_t,
-                       specific_heat, particle_impulse, particle_heat)
-        scatter_trilinear(u, -particle_impulse[p, 0] * inv_face_mass, x, y, z, ox, oy, oz, dx, 0.0, 0.5, 0.5)
-        scatter_trilinear(v, -particle_impulse[p, 1] * inv_face_mass, x, y, z, ox, oy, oz, dx, 0.5, 0.0, 0.5)
-        if scatter_w:
-            scatter_trilinear(w, -particle_impulse[p, 2] * inv_face_mass, x, y, z, ox, oy, oz, dx, 0.5, 0.5, 0.0)
-        scatter_trilinear(grid_temperature, q * inv_cell_heat, x, y, z, ox, oy, oz, dx, 0.5, 0.5, 0.5)
+    relax(velocities, mass, temperature, air_velocity, air_temperature, dt, drag_time, heat_time, specific_heat,
+          particle_impulse, particle_heat)
+    _scatter_exchange(positions, particle_impulse, particle_heat, ox, oy, oz, dx, u, v, w, grid_temperature,
+                      inv_face_mass, inv_cell_heat, scatter_w)
 
 
 @nb.njit(cache=True)
