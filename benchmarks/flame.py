@@ -1,8 +1,9 @@
 """SPH flame throughput: particle-steps per second (neighbour search + SPH sums + reaction + exchange).
 
 A block of burning gas (a jittered lattice at the rest spacing, hot, half its fuel left) is stepped at its
-stable dt, with and without an air grid to exchange with; the first step (numba compiling or loading its
-cache) is not timed. Target: >= 2e6 particle-steps/s in 3D on 2 cores. Timings are noisy on a shared machine:
+stable dt, with and without an air grid to exchange with; the first two steps are not timed: numba compiles
+or loads its cache in the first, and the second first-touches the neighbour table the solver keeps from then
+on (10^5 particles in 3D: 273 and 78 ms, then 43-49 ms a step) - a bake takes thousands of substeps. Target: >= 2e6 particle-steps/s in 3D on 2 cores. Timings are noisy on a shared machine:
 each row records the 1-minute load average and numba's threading layer (use omp, docs/flame.md "Speed").
 """
 from __future__ import annotations
@@ -54,7 +55,8 @@ def make_block(count: int, dimension: int, *, coupled: bool, seed: int = 0) -> F
 
 def particle_steps_per_second(count: int, dimension: int, *, coupled: bool, steps: int) -> tuple[float, int]:
     flame = make_block(count, dimension, coupled=coupled)
-    flame.step(flame.stable_dt())  # compile / load the cache, first sort
+    for _ in range(2):  # compile / load the cache, first sort; the first touch of the kept neighbour table
+        flame.step(flame.stable_dt())
     flame.stats()
     started = time.perf_counter()
     total = 0
