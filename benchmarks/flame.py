@@ -3,8 +3,10 @@
 A block of burning gas (a jittered lattice at the rest spacing, hot, half its fuel left) is stepped at its
 stable dt, with and without an air grid to exchange with; the first two steps are not timed: numba compiles
 or loads its cache in the first, and the second first-touches the neighbour table the solver keeps from then
-on (10^5 particles in 3D: 273 and 78 ms, then 43-49 ms a step) - a bake takes thousands of substeps. Target: >= 2e6 particle-steps/s in 3D on 2 cores. Timings are noisy on a shared machine:
-each row records the 1-minute load average and numba's threading layer (use omp, docs/flame.md "Speed").
+on (10^5 particles in 3D: 273 and 78 ms, then 43-49 ms a step) - a bake takes thousands of substeps. Each
+row is the best of three windows. Target: >= 2e6 particle-steps/s in 3D on 2 cores. Timings are noisy on a
+shared machine: each row records the 1-minute load average and numba's threading layer (use omp,
+docs/flame.md "Speed").
 """
 from __future__ import annotations
 
@@ -53,19 +55,24 @@ def make_block(count: int, dimension: int, *, coupled: bool, seed: int = 0) -> F
     return flame
 
 
-def particle_steps_per_second(count: int, dimension: int, *, coupled: bool, steps: int) -> tuple[float, int]:
+def particle_steps_per_second(count: int, dimension: int, *, coupled: bool, steps: int,
+                              windows: int = 3) -> tuple[float, int]:
+    """The best of ``windows`` windows of ``steps`` substeps (as benchmarks/embers.py: on a shared machine
+    the slow windows measure the neighbours), and the particle count at the end."""
     flame = make_block(count, dimension, coupled=coupled)
     for _ in range(2):  # compile / load the cache, first sort; the first touch of the kept neighbour table
         flame.step(flame.stable_dt())
     flame.stats()
-    started = time.perf_counter()
-    total = 0
-    for _ in range(steps):
-        total += flame.count
-        flame.step(flame.stable_dt())  # exactly one substep
-    elapsed = time.perf_counter() - started
-    assert flame.stats()["substeps"] == steps
-    return total / elapsed, flame.count
+    best = 0.0
+    for _ in range(windows):
+        started = time.perf_counter()
+        total = 0
+        for _ in range(steps):
+            total += flame.count
+            flame.step(flame.stable_dt())  # exactly one substep
+        best = max(best, total / (time.perf_counter() - started))
+    assert flame.stats()["substeps"] == steps * windows
+    return best, flame.count
 
 
 def run(quick: bool) -> list:
@@ -82,7 +89,7 @@ def run(quick: bool) -> list:
                 rate, n = particle_steps_per_second(count, dimension, coupled=coupled, steps=steps)
                 rows.append({"name": f"flame.sph{dimension}d.{'coupled' if coupled else 'standalone'}.n{count:.0e}",
                              "value": rate, "unit": "particle-steps/s",
-                             "params": {"particles": n, "dimension": dimension, "steps": steps,
+                             "params": {"particles": n, "dimension": dimension, "steps": steps, "windows": 3,
                                         "air_grid": "32^d" if coupled else None,
                                         "threads": numba.get_num_threads(),
                                         "threading_layer": numba.threading_layer(),
