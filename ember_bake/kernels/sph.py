@@ -165,7 +165,7 @@ def _forward_rows(cell_start, i, xi, yi, zi, lx, ly, lz, cell, nx, ny, nz, reach
     return count
 
 
-@nb.njit(inline="always", cache=True, fastmath=True)
+@nb.njit(inline="always", cache=True, fastmath={"contract"})
 def _density_slab(x, y, z, mass, cell_start, lx, ly, lz, cell, nx, ny, nz, reach, radius2, sigma, inv_h, begin,
                   end, density, scratch, begins, ends, table, counts):
     """The density pairs of the particles ``begin <= i < end`` (one slab), in index order: see
@@ -189,19 +189,18 @@ def _density_slab(x, y, z, mass, cell_start, lx, ly, lz, cell, nx, ny, nz, reach
                 q = math.sqrt(dx * dx + dy * dy + dz * dz) * inv_h
                 a = max(2.0 - q, 0.0)
                 b = max(1.0 - q, 0.0)
-                w = sigma * (0.25 * a * a * a - b * b * b)
-                total += mass[j] * w
-                scratch[j - b0] = w
+                scratch[j - b0] = sigma * (0.25 * a * a * a - b * b * b)
             for j in range(b0, ends[r]):
                 wj = scratch[j - b0]
-                density[j] += mi * wj
+                total += mass[j] * wj  # here, in index order: a reduction in the vector loop would be
+                density[j] += mi * wj  # regrouped by the vectoriser, differently with the arrays' alignment
                 table[i, min(k, last)] = j
                 k += wj > 0.0
         counts[i] = k
         density[i] += total
 
 
-@nb.njit(parallel=True, cache=True, fastmath=True)
+@nb.njit(parallel=True, cache=True, fastmath={"contract"})
 def _density_pairs(x, y, z, mass, cell_start, slab_start, lx, ly, lz, cell, nx, ny, nz, reach, h, dimension,
                    density, scratch, table, counts):
     """Summation density, each pair evaluated ONCE (i < j) and added to both, in parallel over slabs.
