@@ -7,7 +7,7 @@ SCENE  ?= configs/campfire2d.yaml
 OUT    ?= cache
 export NUMBA_THREADING_LAYER_PRIORITY ?= omp tbb workqueue
 
-.PHONY: setup bake test bench docs lint clean addon test-blender
+.PHONY: setup bake test bench docs lint clean addon test-blender golden
 
 setup: $(STAMP)
 
@@ -35,6 +35,11 @@ lint: setup
 
 docs: setup
 	$(PY) -m ember_bake.scene.docs > docs/scene-reference.md
+
+# Rewrite the ember bit patterns tests/kernels/test_ember_golden.py compares against (only where a change of the
+# numbers is meant; say so in the commit, with the machine it ran on).
+golden: setup
+	$(PY) tests/kernels/golden_embers.py --write
 
 # The Blender add-on as an installable zip (Edit > Preferences > Add-ons > Install...); see docs/dcc.md.
 addon: setup

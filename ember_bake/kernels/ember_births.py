@@ -22,6 +22,8 @@ import math
 
 import numpy as np
 
+from ember_bake.kernels import libm
+
 SHAPES = ("disk", "box", "cylinder", "sphere")
 
 
@@ -90,8 +92,8 @@ def source_surface_points(*, shape, center, size=(0.0, 0.0, 0.0), radius=0.0, he
                 out[:, 1] = cy
             elif kind == "sphere":
                 angle = 2.0 * math.pi * fa
-                out[:, 0] = cx + r * np.cos(angle)
-                out[:, 1] = cy + r * np.sin(angle)
+                out[:, 0] = cx + r * libm.cos(angle)
+                out[:, 1] = cy + r * libm.sin(angle)
             else:
                 half_width = 0.5 * sx if shape == "box" else r
                 bottom = cy - 0.5 * sy if shape == "box" else cy
@@ -107,21 +109,21 @@ def source_surface_points(*, shape, center, size=(0.0, 0.0, 0.0), radius=0.0, he
             if kind in ("disk",) or (shape == "cylinder" and kind == "top"):
                 rho = r * np.sqrt(fa)
                 angle = 2.0 * math.pi * fb
-                out[:, 0] = cx + rho * np.cos(angle)
+                out[:, 0] = cx + rho * libm.cos(angle)
                 out[:, 1] = cy + (h if shape == "cylinder" else 0.0)
-                out[:, 2] = cz + rho * np.sin(angle)
+                out[:, 2] = cz + rho * libm.sin(angle)
             elif kind == "sphere":
                 s = 2.0 * fa - 1.0
                 ring = np.sqrt(np.maximum(0.0, 1.0 - s * s))
                 angle = 2.0 * math.pi * fb
-                out[:, 0] = cx + r * ring * np.cos(angle)
+                out[:, 0] = cx + r * ring * libm.cos(angle)
                 out[:, 1] = cy + r * s
-                out[:, 2] = cz + r * ring * np.sin(angle)
+                out[:, 2] = cz + r * ring * libm.sin(angle)
             elif kind == "side":
                 angle = 2.0 * math.pi * fa
-                out[:, 0] = cx + r * np.cos(angle)
+                out[:, 0] = cx + r * libm.cos(angle)
                 out[:, 1] = cy + h * fb
-                out[:, 2] = cz + r * np.sin(angle)
+                out[:, 2] = cz + r * libm.sin(angle)
             else:  # box faces
                 x = cx + sx * (fa - 0.5)
                 y = cy + sy * (fb - 0.5)

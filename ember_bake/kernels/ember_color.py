@@ -10,6 +10,8 @@ normalised to its largest component = 1 (negative components from out-of-gamut c
 """
 import numpy as np
 
+from ember_bake.kernels import libm
+
 _WAVELENGTHS_NM = np.arange(360.0, 831.0, 1.0)
 _XYZ_TO_LINEAR_SRGB = np.array([[3.2404542, -1.5371385, -0.4985314],
                                 [-0.9692660, 1.8760108, 0.0415560],
@@ -22,7 +24,7 @@ _table = None
 
 def _lobe(wavelength, mean, sigma_below, sigma_above):
     sigma = np.where(wavelength < mean, sigma_below, sigma_above)
-    return np.exp(-0.5 * ((wavelength - mean) / sigma) ** 2)
+    return libm.exp(-0.5 * ((wavelength - mean) / sigma) ** 2)
 
 
 def cie_matching_functions(wavelength_nm):
@@ -42,7 +44,8 @@ def planck_radiance(wavelength_m, temperature):
     k = 1.380649e-23
     lam = np.asarray(wavelength_m, dtype=np.float64)
     t = np.asarray(temperature, dtype=np.float64)
-    return 2.0 * h * c * c / lam ** 5 / np.expm1(h * c / (lam * k * t))
+    fifth = lam * lam * lam * lam * lam  # not lam ** 5: NumPy's power is CPU-dispatched (kernels/libm.py)
+    return 2.0 * h * c * c / fifth / libm.expm1(h * c / (lam * k * t))
 
 
 def blackbody_xyz(temperature):
@@ -77,5 +80,5 @@ def emission(temperature):
     t = np.clip(np.asarray(temperature, dtype=np.float64), temperatures[0], temperatures[-1])
     colour = np.stack([np.interp(t, temperatures, rgb[:, c]) for c in range(3)], axis=-1)
     # Luminance varies by orders of magnitude across the table: interpolate its logarithm.
-    lum = np.exp(np.interp(t, temperatures, np.log(np.maximum(luminance, 1e-300))))
+    lum = libm.exp(np.interp(t, temperatures, libm.log(np.maximum(luminance, 1e-300))))
     return colour, lum

@@ -37,6 +37,7 @@ from llvmlite import ir
 from numba.core import types
 from numba.extending import intrinsic
 
+from ember_bake.kernels.libm import fma
 from ember_bake.kernels.staggered import sample_trilinear, sample_velocity
 
 GRAVITY = 9.81  # m/s^2, along -y
@@ -50,7 +51,17 @@ LEFT_DOMAIN = 3  # flew out of the domain box
 
 SCHEME_EXPONENTIAL = 0
 SCHEME_EXPONENTIAL_MIDPOINT = 1
-SCHEMES = {"exponential": SCHEME_EXPONENTIAL, "exponential_midpoint": SCHEME_EXPONENTIAL_MIDPOINT}
+SCHEME_ADAPTIVE = 2
+SCHEMES = {"exponential": SCHEME_EXPONENTIAL, "exponential_midpoint": SCHEME_EXPONENTIAL_MIDPOINT,
+           "adaptive": SCHEME_ADAPTIVE}
+
+# The adaptive scheme takes one step while beta dt <= STIFFNESS_LIMIT at the start and at the predicted half
+# step, beta = d(1/tau)/d ln|u_a - U| the rate at which the drag rate changes as the slip relaxes; else per-ember
+# substeps that satisfy it. 0.05 keeps the path within 0.5 % of a converged reference for 0.05-50 mm embers
+# launched at 0-10 m/s (docs/embers.md, tests/solvers/test_ember_accuracy.py); error ~ limit^1.5-2.
+STIFFNESS_LIMIT = 0.05
+MAX_SUBSTEPS = 100_000  # per ember and step: past this the rest of the step is taken whole (never reached in
+# the tests: a 0.05 mm ember launched at 10 m/s with the paper's drag needs about 3000 in its first 1 ms step)
 
 SHAPE_SPHERE = 0  # Schiller-Naumann, as the paper
 SHAPE_HAIDER_LEVENSPIEL = 1  # disk / cylinder through their sphericity
@@ -119,6 +130,7 @@ PARAMETER_COUNT = 44
 # Tables from 40-digit decimal arithmetic; the result is within 3 ulp of the correctly rounded value
 # (tests/kernels/test_ember_kernels.py) at 2.5x the speed.
 SCHILLER_NAUMANN_EXPONENT = 0.687
+NEWTON_DRAG_SLOPE = 0.44 / 24.0  # G = C_d Re / 24 = this Re above Re 1000 (C_d = 0.44), folded once: x * c, not x / 24
 POWER_INTERVALS_BITS = 6
 POWER_INTERVALS = 1 << POWER_INTERVALS_BITS
 
@@ -175,7 +187,7 @@ def _bits_float(typingctx, bits):
     return types.float64(bits), codegen
 
 
-@nb.njit(inline="always", cache=True, fastmath={"contract"})
+@nb.njit(inline="always", cache=True)
 def schiller_naumann_power(reynolds):
     """Re^0.687 (dimensionless) for a finite Re >= 0, within 3 ulp (see the tables above); 0 gives < 1e-210."""
     bits = _float_bits(reynolds)
@@ -185,15 +197,15 @@ def schiller_naumann_power(reynolds):
     s = (mantissa - _POWER_CENTRE[interval]) * _POWER_INVERSE_CENTRE[interval]
     c = _POWER_SERIES
     tail = c[8]
-    tail = tail * s + c[7]
-    tail = tail * s + c[6]
-    tail = tail * s + c[5]
-    tail = tail * s + c[4]
-    tail = tail * s + c[3]
-    tail = tail * s + c[2]
-    tail = (tail * s + c[1]) * s  # (1 + s)^p - 1
+    tail = fma(tail, s, c[7])
+    tail = fma(tail, s, c[6])
+    tail = fma(tail, s, c[5])
+    tail = fma(tail, s, c[4])
+    tail = fma(tail, s, c[3])
+    tail = fma(tail, s, c[2])
+    tail = fma(tail, s, c[1]) * s  # (1 + s)^p - 1
     centre = _POWER_CENTRE_POWER[interval]
-    return _POWER_BINADE[binade] * (centre + centre * tail)
+    return _POWER_BINADE[binade] * fma(centre, tail, centre)
 
 
 @nb.njit(cache=True)
@@ -206,7 +218,7 @@ def drag_factor(reynolds, shape, hl_a, hl_b, hl_c, hl_d):
     if shape == SHAPE_SPHERE:
         if reynolds <= 1000.0:
             return 1.0 + 0.15 * schiller_naumann_power(reynolds)
-        return 0.44 * reynolds / 24.0
+        return reynolds * NEWTON_DRAG_SLOPE
     return 1.0 + hl_a * reynolds ** hl_b + hl_c * reynolds * reynolds / (24.0 * (reynolds + hl_d))
 
 
@@ -219,11 +231,14 @@ def phi_functions(h):
     if h < 0.01:
         # Taylor series; the first dropped terms are below 2e-16 relative at h = 0.01. Above, the only
         # cancellation (in phi2) costs about 2 eps / h, below 5e-14.
-        phi1 = 1.0 - h * (0.5 - h * (1.0 / 6.0 - h * (1.0 / 24.0 - h * (1.0 / 120.0 - h * (1.0 / 720.0)))))
-        phi2 = 0.5 - h * (1.0 / 6.0 - h * (1.0 / 24.0 - h * (1.0 / 120.0 - h * (1.0 / 720.0 - h / 5040.0))))
+        m = -h
+        phi1 = fma(m, fma(m, fma(m, fma(m, fma(m, 1.0 / 720.0, 1.0 / 120.0), 1.0 / 24.0), 1.0 / 6.0), 0.5), 1.0)
+        phi2 = fma(m, fma(m, fma(m, fma(m, fma(m, 1.0 / 5040.0, 1.0 / 720.0), 1.0 / 120.0), 1.0 / 24.0),
+                          1.0 / 6.0), 0.5)
         return phi1, phi2
     one_minus_decay = -math.expm1(-h)
-    return one_minus_decay / h, (h - one_minus_decay) / (h * h)
+    inverse = 1.0 / h  # one division: without fastmath each is a real divide, the costliest scalar operation
+    return one_minus_decay * inverse, (h - one_minus_decay) * inverse * inverse
 
 
 @nb.njit(cache=True)
@@ -242,10 +257,11 @@ def exponential_drag_step(x, y, z, ux, uy, uz, ax, ay, az, g_eff, rate, dt):
     sx = ax - ux
     sy = ay - uy
     sz = az - uz
-    nx = x + ux * dt + sx * lag
-    ny = y + uy * dt + sy * lag + g_eff * dt * dt * phi2
-    nz = z + uz * dt + sz * lag
-    return nx, ny, nz, ux + sx * relax, uy + sy * relax + g_eff * dt * phi1, uz + sz * relax
+    fall = g_eff * dt
+    nx = fma(sx, lag, fma(ux, dt, x))
+    ny = fma(fall * dt, phi2, fma(sy, lag, fma(uy, dt, y)))
+    nz = fma(sz, lag, fma(uz, dt, z))
+    return nx, ny, nz, fma(sx, relax, ux), fma(fall, phi1, fma(sy, relax, uy)), fma(sz, relax, uz)
 
 
 @nb.njit(cache=True)
@@ -423,7 +439,7 @@ def _collide(pos, vel, p, radius, prm, obstacle_kind, obstacle_data, x0, y0, z0)
 
 
 @nb.njit(inline="always", cache=True)
-def _advance_one(p, dt, u, v, w, air_temperature, ox, oy, oz, dx, pos, vel, diameter, birth_diameter,
+def _advance_one(p, dt, u, v, w, flat_air, air_temperature, ox, oy, oz, dx, pos, vel, diameter, birth_diameter,
                  temperature, age, spin, turbulence, ids, status, contact, prm, obstacle_kind, obstacle_data,
                  step_index, paper_decay, schmidt_cbrt, prandtl_cbrt):
     """Advance ember ``p`` by ``dt`` seconds; ``paper_decay`` = exp(-lambda dt) of the paper cooling and
@@ -450,13 +466,32 @@ def _advance_one(p, dt, u, v, w, air_temperature, ox, oy, oz, dx, pos, vel, diam
     d = diameter[p]
     g_eff = -GRAVITY * (1.0 - prm[P_AIR_DENSITY] / prm[P_EMBER_DENSITY])
 
-    ax, ay, az = _air_velocity(u, v, w, x, y, z, ox, oy, oz, dx, turbulence, p, dispersion)
-    rate, reynolds = _drag_rate(ax, ay, az, ux, uy, uz, d, prm)
-    if int(prm[P_SCHEME]) == SCHEME_EXPONENTIAL_MIDPOINT:
-        hx, hy, hz, hux, huy, huz = exponential_drag_step(x, y, z, ux, uy, uz, ax, ay, az, g_eff, rate, 0.5 * dt)
-        ax, ay, az = _air_velocity(u, v, w, hx, hy, hz, ox, oy, oz, dx, turbulence, p, dispersion)
-        rate, reynolds = _drag_rate(ax, ay, az, hux, huy, huz, d, prm)
-    nx, ny, nz, nux, nuy, nuz = exponential_drag_step(x, y, z, ux, uy, uz, ax, ay, az, g_eff, rate, dt)
+    scheme = int(prm[P_SCHEME])
+    if scheme == SCHEME_ADAPTIVE:
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        if dispersion:
+            tx = turbulence[p, 0]
+            ty = turbulence[p, 1]
+            tz = turbulence[p, 2]
+        # The expressions of _paper_constants (the same bits; an inlined call inside this inlined function
+        # is beyond numba's IR inliner).
+        reynolds_coefficient = prm[P_AIR_DENSITY] / prm[P_AIR_VISCOSITY]
+        rate_coefficient = 18.0 * prm[P_AIR_VISCOSITY] * prm[P_DRAG_DENSITY_RATIO] / prm[P_EMBER_DENSITY]
+        uf, vf, wf, dims = flat_air
+        nx, ny, nz, nux, nuy, nuz, reynolds, _ = adaptive_motion(
+            uf, vf, wf, dims, ox, oy, oz, 1.0 / dx, x, y, z, ux, uy, uz, d, dt, g_eff, reynolds_coefficient,
+            rate_coefficient, int(prm[P_SHAPE]), prm[P_HL_A], prm[P_HL_B], prm[P_HL_C], prm[P_HL_D], tx, ty, tz)
+    else:
+        ax, ay, az = _air_velocity(u, v, w, x, y, z, ox, oy, oz, dx, turbulence, p, dispersion)
+        rate, reynolds = _drag_rate(ax, ay, az, ux, uy, uz, d, prm)
+        if scheme == SCHEME_EXPONENTIAL_MIDPOINT:
+            hx, hy, hz, hux, huy, huz = exponential_drag_step(x, y, z, ux, uy, uz, ax, ay, az, g_eff, rate,
+                                                              0.5 * dt)
+            ax, ay, az = _air_velocity(u, v, w, hx, hy, hz, ox, oy, oz, dx, turbulence, p, dispersion)
+            rate, reynolds = _drag_rate(ax, ay, az, hux, huy, huz, d, prm)
+        nx, ny, nz, nux, nuy, nuz = exponential_drag_step(x, y, z, ux, uy, uz, ax, ay, az, g_eff, rate, dt)
     pos[p, 0] = nx
     pos[p, 1] = ny
     pos[p, 2] = nz
@@ -473,7 +508,7 @@ def _advance_one(p, dt, u, v, w, air_temperature, ox, oy, oz, dx, pos, vel, diam
         # d^2-law with convective (film-theory) enhancement: d(d^2)/dt = -K0 Sh/2, Sh = 2 + 0.6 Re^1/2 Sc^1/3.
         burn_rate = prm[P_BURNING_RATE] * (1.0 + 0.3 * math.sqrt(reynolds) * schmidt_cbrt)
     if int(prm[P_COOLING]) == COOLING_PAPER:
-        temperature[p] = t_s + (t_p - t_s) * paper_decay
+        temperature[p] = fma(t_p - t_s, paper_decay, t_s)
     else:
         t_air = t_s
         if prm[P_CONVECT_TO_AIR] != 0.0:
@@ -543,7 +578,8 @@ def _advance_one(p, dt, u, v, w, air_temperature, ox, oy, oz, dx, pos, vel, diam
 
 
 @nb.njit(parallel=True, cache=True)
-def _advance_range(u, v, w, air_temperature, ox, oy, oz, dx, pos, vel, diameter, birth_diameter, temperature,
+def _advance_range(u, v, w, uf, vf, wf, dims, air_temperature, ox, oy, oz, dx, pos, vel, diameter, birth_diameter,
+                   temperature,
                    age, spin, turbulence, ids, status, contact, prm, obstacle_kind, obstacle_data, step_index,
                    start, stop, dt, dt_each):
     # _advance_one is inlined (numba IR) into this one loop: called as a function it would pass ~20 arrays
@@ -561,7 +597,10 @@ def _advance_range(u, v, w, air_temperature, ox, oy, oz, dx, pos, vel, diameter,
             if per_ember:
                 step = dt_each[p - start]
                 decay = math.exp(-cooling_rate * step)
-            contacts += _advance_one(p, step, u, v, w, air_temperature, ox, oy, oz, dx, pos, vel, diameter,
+            # (uf, vf, wf, dims) as one tuple: past 30 arguments CPython compiles the call as f(*args), which
+            # numba's IR inliner refuses.
+            contacts += _advance_one(p, step, u, v, w, (uf, vf, wf, dims), air_temperature, ox, oy, oz, dx, pos,
+                                     vel, diameter,
                                      birth_diameter, temperature, age, spin, turbulence, ids, status, contact,
                                      prm, obstacle_kind, obstacle_data, step_index, decay, schmidt_cbrt,
                                      prandtl_cbrt)
@@ -578,11 +617,13 @@ def _advance_range(u, v, w, air_temperature, ox, oy, oz, dx, pos, vel, diameter,
 # function of its own state, so thread count, order and resume never change a result.
 
 PARALLEL_MIN = 4096  # fewer embers than this are advanced on one thread
-_PAPER_FASTMATH = {"contract", "arcp"}  # FMA contraction and reciprocal multiplication only: no reordering,
-# no NaN/inf assumptions, so the result is a fixed function of the inputs on every thread and every run.
+# No fastmath at all, not even FMA contraction: LLVM contracts (or not) a*b+c differently in a vectorised loop
+# and its scalar remainder, and the vector width differs between CPUs (AVX2 here, AVX-512 there), so an
+# ember's bits would depend on its slot, the chunking and the CPU vendor (issue #12: 1 position in 3600 an
+# ulp apart on AMD EPYC). Plain IEEE-754 operations give the same bits in every loop on every x86-64 CPU.
 
 
-@nb.njit(inline="always", cache=True, fastmath=_PAPER_FASTMATH)
+@nb.njit(inline="always", cache=True)
 def _axis(g, n):
     """Lower sample index and upper weight of index coordinate ``g`` along ``n`` samples, clamped.
 
@@ -596,20 +637,24 @@ def _axis(g, n):
     return i, g - i
 
 
-@nb.njit(inline="always", cache=True, fastmath=_PAPER_FASTMATH)
+@nb.njit(inline="always", cache=True)
 def _lerp8(f, b, di, dj, dk, fx, fy, fz):
     """Trilinear value from the flat field ``f`` at base index ``b`` (uint64) with corner strides di, dj, dk."""
     b1 = b + dk
-    c00 = f[b] * (1.0 - fx) + f[b + di] * fx
-    c10 = f[b + dj] * (1.0 - fx) + f[b + dj + di] * fx
-    c01 = f[b1] * (1.0 - fx) + f[b1 + di] * fx
-    c11 = f[b1 + dj] * (1.0 - fx) + f[b1 + dj + di] * fx
-    c0 = c00 * (1.0 - fy) + c10 * fy
-    c1 = c01 * (1.0 - fy) + c11 * fy
-    return c0 * (1.0 - fz) + c1 * fz
+    f000 = f[b]
+    f010 = f[b + dj]
+    f001 = f[b1]
+    f011 = f[b1 + dj]
+    c00 = fma(fx, f[b + di] - f000, f000)  # a + f (b - a): one subtraction and one FMA per lerp
+    c10 = fma(fx, f[b + dj + di] - f010, f010)
+    c01 = fma(fx, f[b1 + di] - f001, f001)
+    c11 = fma(fx, f[b1 + dj + di] - f011, f011)
+    c0 = fma(fy, c10 - c00, c00)
+    c1 = fma(fy, c11 - c01, c01)
+    return fma(fz, c1 - c0, c0)
 
 
-@nb.njit(inline="always", cache=True, fastmath=_PAPER_FASTMATH)
+@nb.njit(inline="always", cache=True)
 def _paper_air(uf, vf, wf, dims, x, y, z, ox, oy, oz, inv_dx):
     """Staggered trilinear air velocity (m/s) at (x, y, z) m from flat u, v, w (a local variant of
     ``staggered.sample_velocity``: the six axis weights are shared by the three components).
@@ -643,7 +688,7 @@ def _paper_air(uf, vf, wf, dims, x, y, z, ox, oy, oz, inv_dx):
     return ax, ay, az
 
 
-@nb.njit(inline="always", cache=True, fastmath=_PAPER_FASTMATH)
+@nb.njit(inline="always", cache=True)
 def _paper_rate(ax, ay, az, ux, uy, uz, d, reynolds_per_slip_diameter, rate_per_g_over_d2):
     """1/tau (1/s) with Schiller-Naumann G(Re) = 1 + 0.15 Re^0.687 (Re <= 1000), 0.44 Re / 24 above."""
     sx = ax - ux
@@ -653,8 +698,186 @@ def _paper_rate(ax, ay, az, ux, uy, uz, d, reynolds_per_slip_diameter, rate_per_
     if reynolds <= 1000.0:
         g_factor = 1.0 + 0.15 * schiller_naumann_power(reynolds)
     else:
-        g_factor = 0.44 * reynolds / 24.0
+        g_factor = reynolds * NEWTON_DRAG_SLOPE
     return rate_per_g_over_d2 * g_factor / (d * d)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# The adaptive scheme (the default): second order, one air gather per step, per-ember substeps where stiff.
+#
+# One step of dt from (X, U) with the air a0 and its gradient J (1/s) at X, k0 = 1/tau and beta0 there:
+#   predictor (first order, bounded for any k0 dt):  r = min(k0 dt/2, 1), q = min(k0 dt/4, 1)
+#       U_h = U + (a0 - U) r + g_eff min(dt/2, 1/k0),   X_h = X + dt/2 (U + (a0 - U) q) + g_eff dt/2 min(dt/4, 1/k0)
+#   air at the half step from the gradient (the same eight samples, no second gather): a_h = a0 + J (X_h - X)
+#   k_h, beta_h at (a_h - U_h); the exact exponential step of dt with a_h and k_h frozen (exponential_drag_step).
+# The midpoint rule makes it second order; the predictor's r >= 1 - e^{-k0 dt/2} means that a predicted half-step
+# slip never lags the exact one, so the step never carries an ember past its terminal speed (docs/embers.md:
+# "What is guaranteed"). Where beta dt > STIFFNESS_LIMIT at the start or the half step, the step is split into
+# substeps that each satisfy it (at most MAX_SUBSTEPS): the cost lands only on the stiff embers.
+
+
+@nb.njit(inline="always", cache=True)
+def _axis_slope(g, n):
+    """As :func:`_axis`, plus 1.0 where ``g`` lies strictly inside the samples (the interpolant varies along the
+    axis there) and 0.0 where it is clamped (constant extrapolation: no gradient) or ``n == 1``."""
+    inside = 1.0 if (g > 0.0) & (g < n - 1.0) else 0.0
+    i, f = _axis(g, n)
+    return i, f, inside
+
+
+@nb.njit(inline="always", cache=True)
+def _lerp8_slope(f, b, di, dj, dk, fx, fy, fz):
+    """:func:`_lerp8`'s value (the same operations, so the same bits) and its derivatives with respect to the
+    three fractions fx, fy, fz."""
+    b1 = b + dk
+    f000 = f[b]
+    f100 = f[b + di]
+    f010 = f[b + dj]
+    f110 = f[b + dj + di]
+    f001 = f[b1]
+    f101 = f[b1 + di]
+    f011 = f[b1 + dj]
+    f111 = f[b1 + dj + di]
+    x00 = f100 - f000
+    x10 = f110 - f010
+    x01 = f101 - f001
+    x11 = f111 - f011
+    c00 = fma(fx, x00, f000)
+    c10 = fma(fx, x10, f010)
+    c01 = fma(fx, x01, f001)
+    c11 = fma(fx, x11, f011)
+    y0 = c10 - c00
+    y1 = c11 - c01
+    c0 = fma(fy, y0, c00)
+    c1 = fma(fy, y1, c01)
+    d_fz = c1 - c0
+    value = fma(fz, d_fz, c0)
+    e0 = fma(fy, x10 - x00, x00)
+    e1 = fma(fy, x11 - x01, x01)
+    d_fx = fma(fz, e1 - e0, e0)
+    d_fy = fma(fz, y1 - y0, y0)
+    return value, d_fx, d_fy, d_fz
+
+
+@nb.njit(inline="always", cache=True)
+def _paper_air_slope(uf, vf, wf, dims, x, y, z, ox, oy, oz, inv_dx):
+    """The air (m/s) of :func:`_paper_air` (the same bits) and its gradient d a_i / d x_j (1/s, row-major), that
+    of the trilinear interpolant (zero along an axis where the point is outside the samples)."""
+    gx = (x - ox) * inv_dx
+    gy = (y - oy) * inv_dx
+    gz = (z - oz) * inv_dx
+    ixf, fxf, sxf = _axis_slope(gx, dims[0])
+    ixc, fxc, sxc = _axis_slope(gx - 0.5, dims[1])
+    iyf, fyf, syf = _axis_slope(gy, dims[2])
+    iyc, fyc, syc = _axis_slope(gy - 0.5, dims[3])
+    izf, fzf, szf = _axis_slope(gz, dims[4])
+    izc, fzc, szc = _axis_slope(gz - 0.5, dims[5])
+    u_i, u_j, v_i, v_j, w_i, w_j = dims[6], dims[7], dims[8], dims[9], dims[10], dims[11]
+    step_xc, step_yc, step_zc = dims[12], dims[13], dims[14]
+    bu = np.uint64(ixf * u_i + iyc * u_j + izc)
+    bv = np.uint64(ixc * v_i + iyf * v_j + izc)
+    bw = np.uint64(ixc * w_i + iyc * w_j + izf)
+    ax, ux_x, ux_y, ux_z = _lerp8_slope(uf, bu, np.uint64(u_i * min(dims[0] - 1, 1)), np.uint64(u_j * step_yc),
+                                        np.uint64(step_zc), fxf, fyc, fzc)
+    ay, vy_x, vy_y, vy_z = _lerp8_slope(vf, bv, np.uint64(v_i * step_xc), np.uint64(v_j * min(dims[2] - 1, 1)),
+                                        np.uint64(step_zc), fxc, fyf, fzc)
+    az, wz_x, wz_y, wz_z = _lerp8_slope(wf, bw, np.uint64(w_i * step_xc), np.uint64(w_j * step_yc),
+                                        np.uint64(min(dims[4] - 1, 1)), fxc, fyc, fzf)
+    return (ax, ay, az,
+            ux_x * (sxf * inv_dx), ux_y * (syc * inv_dx), ux_z * (szc * inv_dx),
+            vy_x * (sxc * inv_dx), vy_y * (syf * inv_dx), vy_z * (szc * inv_dx),
+            wz_x * (sxc * inv_dx), wz_y * (syc * inv_dx), wz_z * (szf * inv_dx))
+
+
+@nb.njit(inline="always", cache=True)
+def _rate_and_slope(sx, sy, sz, d, reynolds_coefficient, per_d2, shape, hl_a, hl_b, hl_c, hl_d):
+    """(1/tau, beta, Re) for the slip (sx, sy, sz) = u_a - U (m/s) of an ember of diameter d (m), with
+    ``per_d2`` = rate_coefficient / d^2 (1/s): 1/tau = per_d2 G(Re) and beta = 1/tau d ln G / d ln Re (1/s),
+    the rate at which 1/tau changes per unit of ln |slip|. Schiller-Naumann (shape 0): beta = per_d2 0.687
+    (G - 1) below Re 1000, = 1/tau above (C_d constant); Haider-Levenspiel otherwise."""
+    reynolds = reynolds_coefficient * math.sqrt(fma(sx, sx, fma(sy, sy, sz * sz))) * d
+    if shape == SHAPE_SPHERE:
+        if reynolds <= 1000.0:
+            excess = 0.15 * schiller_naumann_power(reynolds)
+            g_factor = 1.0 + excess
+            g_slope = SCHILLER_NAUMANN_EXPONENT * excess
+        else:
+            g_factor = reynolds * NEWTON_DRAG_SLOPE
+            g_slope = g_factor
+    else:
+        power = hl_a * reynolds ** hl_b
+        quadratic = hl_c * reynolds * reynolds / (24.0 * (reynolds + hl_d))
+        g_factor = 1.0 + power + quadratic
+        g_slope = hl_b * power + quadratic * (reynolds + 2.0 * hl_d) / (reynolds + hl_d)
+    return per_d2 * g_factor, per_d2 * g_slope, reynolds
+
+
+@nb.njit(inline="always", cache=True)
+def _half_step_air(x, y, z, ux, uy, uz, ax, ay, az, jxx, jxy, jxz, jyx, jyy, jyz, jzx, jzy, jzz, rate, g_eff, dt):
+    """The adaptive scheme's predictor: the half-step velocity U_h (m/s) and the air a_h (m/s) at the
+    half-step position, from the air, its gradient and 1/tau at the step start (see the section comment)."""
+    relax = min(0.5 * rate * dt, 1.0)
+    drift = min(0.25 * rate * dt, 1.0)
+    # min(dt/2, 1/rate) and min(dt/4, 1/rate), dividing only where the minimum is 1/rate (stiff embers).
+    fall = 0.5 * dt if relax < 1.0 else 1.0 / rate
+    sink = 0.25 * dt if drift < 1.0 else 1.0 / rate
+    sx = ax - ux
+    sy = ay - uy
+    sz = az - uz
+    half = 0.5 * dt
+    mx = half * fma(sx, drift, ux)
+    my = half * fma(g_eff, sink, fma(sy, drift, uy))
+    mz = half * fma(sz, drift, uz)
+    hax = fma(jxz, mz, fma(jxy, my, fma(jxx, mx, ax)))
+    hay = fma(jyz, mz, fma(jyy, my, fma(jyx, mx, ay)))
+    haz = fma(jzz, mz, fma(jzy, my, fma(jzx, mx, az)))
+    return fma(sx, relax, ux), fma(g_eff, fall, fma(sy, relax, uy)), fma(sz, relax, uz), hax, hay, haz
+
+
+@nb.njit(cache=True)
+def adaptive_motion(uf, vf, wf, dims, ox, oy, oz, inv_dx, x, y, z, ux, uy, uz, d, dt, g_eff, reynolds_coefficient,
+                    rate_coefficient, shape, hl_a, hl_b, hl_c, hl_d, tx, ty, tz):
+    """The adaptive scheme over dt (s) for one ember, with substeps where it is stiff: returns the new position
+    (m), velocity (m/s), the Reynolds number of the last midpoint and the number of substeps taken.
+
+    (tx, ty, tz) m/s is added to the sampled air (the dispersion model's unresolved velocity, 0 otherwise).
+    A pure function of its arguments, so an ember ends the same whether its step ran here or in the paper
+    kernel's vector loops (which compute the unsplit case with the same operations)."""
+    remaining = dt
+    substeps = 0
+    reynolds = 0.0
+    trial = dt
+    per_d2 = rate_coefficient / (d * d)
+    while remaining > 0.0:
+        (ax, ay, az, jxx, jxy, jxz, jyx, jyy, jyz, jzx, jzy, jzz) = _paper_air_slope(uf, vf, wf, dims, x, y, z, ox,
+                                                                                     oy, oz, inv_dx)
+        ax += tx
+        ay += ty
+        az += tz
+        rate, slope, reynolds = _rate_and_slope(ax - ux, ay - uy, az - uz, d, reynolds_coefficient, per_d2, shape,
+                                                hl_a, hl_b, hl_c, hl_d)
+        h = min(remaining, trial)
+        if substeps > 0 and slope * h > STIFFNESS_LIMIT:
+            h = STIFFNESS_LIMIT / slope
+        while True:
+            hux, huy, huz, hax, hay, haz = _half_step_air(x, y, z, ux, uy, uz, ax, ay, az, jxx, jxy, jxz, jyx, jyy,
+                                                          jyz, jzx, jzy, jzz, rate, g_eff, h)
+            half_rate, half_slope, reynolds = _rate_and_slope(hax - hux, hay - huy, haz - huz, d,
+                                                              reynolds_coefficient, per_d2, shape, hl_a, hl_b,
+                                                              hl_c, hl_d)
+            stiffest = max(slope, half_slope)
+            if stiffest * h <= STIFFNESS_LIMIT or substeps >= MAX_SUBSTEPS:
+                break
+            h = min(0.5 * h, 0.9 * STIFFNESS_LIMIT / stiffest)
+        if h >= remaining or remaining - h <= 1e-12 * dt:
+            h = remaining
+            remaining = 0.0
+        else:
+            remaining -= h
+        x, y, z, ux, uy, uz = exponential_drag_step(x, y, z, ux, uy, uz, hax, hay, haz, g_eff, half_rate, h)
+        substeps += 1
+        trial = 2.0 * h  # the stiffness falls as the slip relaxes: try a longer substep next
+    return x, y, z, ux, uy, uz, reynolds, substeps
 
 
 # The step runs over blocks of PAPER_BLOCK slots in three loops each: the air samples of the block, then
@@ -668,7 +891,7 @@ def _paper_rate(ax, ay, az, ux, uy, uz, d, reynolds_per_slip_diameter, rate_per_
 PAPER_BLOCK = 128  # slots per block (a multiple of the vector width)
 
 
-@nb.njit(inline="always", cache=True, fastmath=_PAPER_FASTMATH)
+@nb.njit(inline="always", cache=True)
 def _block_air(uf, vf, wf, dims, points, b0, n, ox, oy, oz, inv_dx, buf):
     """buf[0:3, :n] = the air (m/s) at points[b0:b0 + n, 0:3] (m)."""
     for k in range(n):
@@ -679,7 +902,7 @@ def _block_air(uf, vf, wf, dims, points, b0, n, ox, oy, oz, inv_dx, buf):
         buf[2, k] = az
 
 
-@nb.njit(inline="always", cache=True, fastmath=_PAPER_FASTMATH)
+@nb.njit(inline="always", cache=True)
 def _block_rate(velocities, b0, c, diameter, d0, n, buf, reynolds_coefficient, rate_coefficient):
     """buf[3, :n] = 1/tau (1/s) of embers of diameter[d0:d0 + n] moving at velocities[b0:b0 + n, c:c + 3] in
     the air buf[0:3]."""
@@ -701,7 +924,7 @@ def _paper_constants(prm, dt):
     return g_eff, reynolds_coefficient, rate_coefficient, cooling_rate, math.exp(-cooling_rate * dt)
 
 
-@nb.njit(parallel=True, cache=True, fastmath=_PAPER_FASTMATH)
+@nb.njit(parallel=True, cache=True)
 def _advance_paper_range(uf, vf, wf, dims, ox, oy, oz, dx, pos, vel, diameter, temperature, age, status, prm,
                          start, stop, dt, dt_each):
     """The paper model, first-order scheme, over slots start:stop (status != ALIVE skipped); returns how many
@@ -721,7 +944,7 @@ def _advance_paper_range(uf, vf, wf, dims, ox, oy, oz, dx, pos, vel, diameter, t
     blocks = (stop - start + PAPER_BLOCK - 1) // PAPER_BLOCK
     died = 0
     for block in nb.prange(blocks):
-        b0 = start + np.int64(block) * PAPER_BLOCK  # prange's index is unsigned (shared/FACTS.md)
+        b0 = start + np.int64(block) * PAPER_BLOCK  # prange's index is unsigned (docs/numerics.md)
         n = min(stop - b0, PAPER_BLOCK)
         buf = np.empty((4, PAPER_BLOCK))  # the air (3) and the drag rate at each slot of the block
         _block_air(uf, vf, wf, dims, pos, b0, n, ox, oy, oz, inv_dx, buf)
@@ -745,7 +968,7 @@ def _advance_paper_range(uf, vf, wf, dims, ox, oy, oz, dx, pos, vel, diameter, t
             vel[p, 0] = nux
             vel[p, 1] = nuy
             vel[p, 2] = nuz
-            t_p = t_s + (temperature[p] - t_s) * decay
+            t_p = fma(temperature[p] - t_s, decay, t_s)
             temperature[p] = t_p
             age[p] += step
             if t_p <= t_ext:
@@ -759,7 +982,7 @@ def _advance_paper_range(uf, vf, wf, dims, ox, oy, oz, dx, pos, vel, diameter, t
     return died
 
 
-@nb.njit(parallel=True, cache=True, fastmath=_PAPER_FASTMATH)
+@nb.njit(parallel=True, cache=True)
 def _advance_paper_midpoint_range(uf, vf, wf, dims, ox, oy, oz, dx, pos, vel, diameter, temperature, age, status,
                                   prm, start, stop, dt, dt_each):
     """As :func:`_advance_paper_range` with the second-order scheme: the step takes the air and the drag rate
@@ -776,7 +999,7 @@ def _advance_paper_midpoint_range(uf, vf, wf, dims, ox, oy, oz, dx, pos, vel, di
     blocks = (stop - start + PAPER_BLOCK - 1) // PAPER_BLOCK
     died = 0
     for block in nb.prange(blocks):
-        b0 = start + np.int64(block) * PAPER_BLOCK  # prange's index is unsigned (shared/FACTS.md)
+        b0 = start + np.int64(block) * PAPER_BLOCK  # prange's index is unsigned (docs/numerics.md)
         n = min(stop - b0, PAPER_BLOCK)
         buf = np.empty((4, PAPER_BLOCK))  # the air (3) and the drag rate at each slot of the block
         _block_air(uf, vf, wf, dims, pos, b0, n, ox, oy, oz, inv_dx, buf)
@@ -809,7 +1032,96 @@ def _advance_paper_midpoint_range(uf, vf, wf, dims, ox, oy, oz, dx, pos, vel, di
             vel[p, 0] = nux
             vel[p, 1] = nuy
             vel[p, 2] = nuz
-            t_p = t_s + (temperature[p] - t_s) * decay
+            t_p = fma(temperature[p] - t_s, decay, t_s)
+            temperature[p] = t_p
+            age[p] += step
+            if t_p <= t_ext:
+                status[p] = EXTINGUISHED
+                local += 1
+            elif cull & ((nx < lo_x) | (nx > hi_x) | (ny < lo_y) | (ny > hi_y)
+                         | (cull_z & ((nz < lo_z) | (nz > hi_z)))):  # bitwise: with `or` nothing vectorises
+                status[p] = LEFT_DOMAIN
+                local += 1
+        died += local
+    return died
+
+
+@nb.njit(parallel=True, cache=True)
+def _advance_paper_adaptive_range(uf, vf, wf, dims, ox, oy, oz, dx, pos, vel, diameter, temperature, age, status,
+                                  prm, start, stop, dt, dt_each):
+    """As :func:`_advance_paper_range` with the adaptive scheme: one gather of the air and its gradient, the
+    predictor and the half-step drag rate in vectorised loops; embers that are stiff at this step
+    (:data:`STIFFNESS_LIMIT`) take their substeps in :func:`adaptive_motion`, the same operations in scalar
+    code. Returns how many died this step."""
+    per_ember = dt_each.shape[0] > 0
+    inv_dx = 1.0 / dx
+    g_eff, reynolds_coefficient, rate_coefficient, cooling_rate, shared_decay = _paper_constants(prm, dt)
+    t_s = prm[P_SURROUNDING_TEMPERATURE]
+    t_ext = prm[P_EXTINCTION_TEMPERATURE]
+    cull = prm[P_DOMAIN_CULL] != 0.0
+    cull_z = prm[P_DIMENSION] > 2.5
+    lo_x, lo_y, lo_z = prm[P_DOMAIN_LO_X], prm[P_DOMAIN_LO_Y], prm[P_DOMAIN_LO_Z]
+    hi_x, hi_y, hi_z = prm[P_DOMAIN_HI_X], prm[P_DOMAIN_HI_Y], prm[P_DOMAIN_HI_Z]
+    blocks = (stop - start + PAPER_BLOCK - 1) // PAPER_BLOCK
+    died = 0
+    for block in nb.prange(blocks):
+        b0 = start + np.int64(block) * PAPER_BLOCK  # prange's index is unsigned (docs/numerics.md)
+        n = min(stop - b0, PAPER_BLOCK)
+        buf = np.empty((16, PAPER_BLOCK))  # air (3), its gradient (9), 1/tau, beta, rate_coefficient/d^2, stiff
+        for k in range(n):
+            p = b0 + k
+            (buf[0, k], buf[1, k], buf[2, k], buf[3, k], buf[4, k], buf[5, k], buf[6, k], buf[7, k], buf[8, k],
+             buf[9, k], buf[10, k], buf[11, k]) = _paper_air_slope(uf, vf, wf, dims, pos[p, 0], pos[p, 1],
+                                                                    pos[p, 2], ox, oy, oz, inv_dx)
+        for k in range(n):
+            p = b0 + k
+            d = diameter[p]
+            per_d2 = rate_coefficient / (d * d)
+            buf[14, k] = per_d2
+            buf[12, k], buf[13, k], _ = _rate_and_slope(buf[0, k] - vel[p, 0], buf[1, k] - vel[p, 1],
+                                                        buf[2, k] - vel[p, 2], d, reynolds_coefficient, per_d2,
+                                                        SHAPE_SPHERE, 0.0, 0.0, 0.0, 0.0)
+        for k in range(n):
+            p = b0 + k
+            step = dt_each[p - start] if per_ember else dt
+            hux, huy, huz, hax, hay, haz = _half_step_air(
+                pos[p, 0], pos[p, 1], pos[p, 2], vel[p, 0], vel[p, 1], vel[p, 2], buf[0, k], buf[1, k], buf[2, k],
+                buf[3, k], buf[4, k], buf[5, k], buf[6, k], buf[7, k], buf[8, k], buf[9, k], buf[10, k], buf[11, k],
+                buf[12, k], g_eff, step)
+            half_rate, half_slope, _ = _rate_and_slope(hax - hux, hay - huy, haz - huz, diameter[p],
+                                                       reynolds_coefficient, buf[14, k], SHAPE_SPHERE, 0.0, 0.0,
+                                                       0.0, 0.0)
+            buf[0, k] = hax
+            buf[1, k] = hay
+            buf[2, k] = haz
+            buf[12, k] = half_rate
+            buf[15, k] = max(buf[13, k], half_slope) * step > STIFFNESS_LIMIT
+        local = 0
+        for k in range(n):
+            p = b0 + k
+            if status[p] != ALIVE:
+                continue
+            step = dt
+            decay = shared_decay
+            if per_ember:
+                step = dt_each[p - start]
+                decay = math.exp(-cooling_rate * step)
+            if buf[15, k] != 0.0:
+                nx, ny, nz, nux, nuy, nuz, _, _ = adaptive_motion(
+                    uf, vf, wf, dims, ox, oy, oz, inv_dx, pos[p, 0], pos[p, 1], pos[p, 2], vel[p, 0], vel[p, 1],
+                    vel[p, 2], diameter[p], step, g_eff, reynolds_coefficient, rate_coefficient, SHAPE_SPHERE, 0.0,
+                    0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            else:
+                nx, ny, nz, nux, nuy, nuz = exponential_drag_step(pos[p, 0], pos[p, 1], pos[p, 2], vel[p, 0],
+                                                                  vel[p, 1], vel[p, 2], buf[0, k], buf[1, k],
+                                                                  buf[2, k], g_eff, buf[12, k], step)
+            pos[p, 0] = nx
+            pos[p, 1] = ny
+            pos[p, 2] = nz
+            vel[p, 0] = nux
+            vel[p, 1] = nuy
+            vel[p, 2] = nuz
+            t_p = fma(temperature[p] - t_s, decay, t_s)
             temperature[p] = t_p
             age[p] += step
             if t_p <= t_ext:
@@ -947,6 +1259,7 @@ def stationary_turbulence(*, seed, ids, velocity, dimension):
 
 _NO_TEMPERATURE = np.full((1, 1, 1), 0.0)
 _NO_STEPS = np.zeros(0)
+_NO_DIMS = np.zeros(15, dtype=np.int64)  # never read: only the adaptive scheme reads dims
 
 
 def advance_embers(*, u, v, w, origin, dx, position, velocity, diameter, birth_diameter, temperature, age, spin,
@@ -970,7 +1283,7 @@ def advance_embers(*, u, v, w, origin, dx, position, velocity, diameter, birth_d
         stop = position.shape[0]
     if stop - start < PARALLEL_MIN:
         # A few embers: one thread. Waking a second one costs more than the work, and on a loaded machine
-        # an omp launch can wait milliseconds for a descheduled thread (shared/FACTS.md).
+        # an omp launch can wait milliseconds for a descheduled thread (docs/numerics.md).
         threads = nb.get_num_threads()
         if threads > 1:
             nb.set_num_threads(1)
@@ -984,20 +1297,25 @@ def advance_embers(*, u, v, w, origin, dx, position, velocity, diameter, birth_d
                                       general=general)
             finally:
                 nb.set_num_threads(threads)
+    u, v, w = (np.ascontiguousarray(f, dtype=np.float64) for f in (u, v, w))
+    dims = _paper_dims(u, v, w)
+    if dims is None and int(parameters[P_SCHEME]) == SCHEME_ADAPTIVE:
+        raise ValueError("the adaptive ember scheme needs staggered (MAC) air: u, v, w of shapes (nx + 1, ny, nz), "
+                         f"(nx, ny + 1, nz), (nx, ny, nz + 1); got {u.shape}, {v.shape}, {w.shape}")
     if not general and is_paper_model(parameters, obstacle_kind):
-        u, v, w = (np.ascontiguousarray(f, dtype=np.float64) for f in (u, v, w))
-        dims = _paper_dims(u, v, w)
         if dims is not None:
             steps = _NO_STEPS if dt_each is None else np.ascontiguousarray(dt_each, dtype=np.float64)
             step = float(dt) if dt_each is None else float(steps.max(initial=0.0))
-            kernel = (_advance_paper_midpoint_range if int(parameters[P_SCHEME]) == SCHEME_EXPONENTIAL_MIDPOINT
-                      else _advance_paper_range)
+            kernel = {SCHEME_EXPONENTIAL: _advance_paper_range, SCHEME_EXPONENTIAL_MIDPOINT:
+                      _advance_paper_midpoint_range, SCHEME_ADAPTIVE: _advance_paper_adaptive_range}[
+                          int(parameters[P_SCHEME])]
             kernel(u.reshape(-1), v.reshape(-1), w.reshape(-1), dims, float(origin[0]), float(origin[1]),
                    float(origin[2]), float(dx), position, velocity, diameter, temperature, age, status, parameters,
                    np.int64(start), np.int64(stop), step, steps)
             return 0
     field = _NO_TEMPERATURE if air_temperature is None else air_temperature
-    args = (u, v, w, field, float(origin[0]), float(origin[1]), float(origin[2]), float(dx), position, velocity,
+    args = (u, v, w, u.reshape(-1), v.reshape(-1), w.reshape(-1), _NO_DIMS if dims is None else dims, field,
+            float(origin[0]), float(origin[1]), float(origin[2]), float(dx), position, velocity,
             diameter, birth_diameter, temperature, age, spin, turbulence, ids, status, contact, parameters,
             obstacle_kind, obstacle_data, np.int64(step_index), np.int64(start), np.int64(stop))
     if dt_each is None:
@@ -1039,7 +1357,7 @@ def volume_equivalent_diameter(shape, diameter, aspect_ratio):
     return float(diameter) * (1.5 * aspect_ratio) ** (1.0 / 3.0)
 
 
-def pack_parameters(*, air_density, air_viscosity, ember_density, drag_density, scheme="exponential_midpoint",
+def pack_parameters(*, air_density, air_viscosity, ember_density, drag_density, scheme="adaptive",
                     shape="sphere", aspect_ratio=1.0, cooling="paper", cooling_coefficient=1.5e-4,
                     cooling_reference_dt=1e-3, surrounding_temperature=300.0, extinction_temperature=1000.0,
                     heat_capacity=1100.0, emissivity=0.9, air_conductivity=0.03, prandtl=0.7,

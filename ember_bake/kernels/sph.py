@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from ember_bake.kernels.libm import fma
 from ember_bake.kernels.neighbours import cell_coordinates
 from ember_bake.kernels.threads import threads_for
 
@@ -165,7 +166,7 @@ def _forward_rows(cell_start, i, xi, yi, zi, lx, ly, lz, cell, nx, ny, nz, reach
     return count
 
 
-@nb.njit(inline="always", cache=True, fastmath={"contract"})
+@nb.njit(inline="always", cache=True)
 def _density_slab(x, y, z, mass, cell_start, lx, ly, lz, cell, nx, ny, nz, reach, radius2, sigma, inv_h, begin,
                   end, density, scratch, begins, ends, table, counts):
     """The density pairs of the particles ``begin <= i < end`` (one slab), in index order: see
@@ -192,15 +193,15 @@ def _density_slab(x, y, z, mass, cell_start, lx, ly, lz, cell, nx, ny, nz, reach
                 scratch[j - b0] = sigma * (0.25 * a * a * a - b * b * b)
             for j in range(b0, ends[r]):
                 wj = scratch[j - b0]
-                total += mass[j] * wj  # here, in index order: a reduction in the vector loop would be
-                density[j] += mi * wj  # regrouped by the vectoriser, differently with the arrays' alignment
+                total = fma(mass[j], wj, total)  # here, in index order: a reduction in the vector loop would be
+                density[j] = fma(mi, wj, density[j])  # regrouped by the vectoriser, differently with alignment
                 table[i, min(k, last)] = j
                 k += wj > 0.0
         counts[i] = k
         density[i] += total
 
 
-@nb.njit(parallel=True, cache=True, fastmath={"contract"})
+@nb.njit(parallel=True, cache=True)
 def _density_pairs(x, y, z, mass, cell_start, slab_start, lx, ly, lz, cell, nx, ny, nz, reach, h, dimension,
                    density, scratch, table, counts):
     """Summation density, each pair evaluated ONCE (i < j) and added to both, in parallel over slabs.

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ember_bake.errors import SceneError
+from ember_bake.kernels import libm
 from ember_bake.kernels.flame_reaction import react
 from ember_bake.kernels.flame_step import drift, kick, max_speed_squared, permute_particles, removal_mask
 from ember_bake.kernels.neighbours import build_cell_grid
@@ -140,19 +141,20 @@ def sample_surface(source: FuelSource, count: int, rng: np.random.Generator, dim
         elif kind == "circle":
             cx, cy, r = params
             angle = 2 * math.pi * ua
-            normals[sel, 0], normals[sel, 1] = np.cos(angle), np.sin(angle)
+            normals[sel, 0], normals[sel, 1] = libm.cos(angle), libm.sin(angle)
             points[sel, 0] = cx + r * normals[sel, 0]
             points[sel, 1] = cy + r * normals[sel, 1]
         elif kind == "disk":
             cx, cy, cz, r = params
             rad = r * np.sqrt(ua)
             angle = 2 * math.pi * ub
-            points[sel] = np.column_stack([cx + rad * np.cos(angle), np.full(ua.size, cy), cz + rad * np.sin(angle)])
+            points[sel] = np.column_stack([cx + rad * libm.cos(angle), np.full(ua.size, cy),
+                                           cz + rad * libm.sin(angle)])
             normals[sel] = (0.0, 1.0, 0.0)
         elif kind == "tube":
             cx, cy, cz, r, h = params
             angle = 2 * math.pi * ua
-            nrm = np.column_stack([np.cos(angle), np.zeros(ua.size), np.sin(angle)])
+            nrm = np.column_stack([libm.cos(angle), np.zeros(ua.size), libm.sin(angle)])
             normals[sel] = nrm
             points[sel] = np.column_stack([cx + r * nrm[:, 0], cy + h * ub, cz + r * nrm[:, 2]])
         elif kind == "sphere":
@@ -160,7 +162,7 @@ def sample_surface(source: FuelSource, count: int, rng: np.random.Generator, dim
             cos_t = 2 * ua - 1
             sin_t = np.sqrt(np.maximum(0.0, 1 - cos_t ** 2))
             angle = 2 * math.pi * ub
-            nrm = np.column_stack([sin_t * np.cos(angle), cos_t, sin_t * np.sin(angle)])
+            nrm = np.column_stack([sin_t * libm.cos(angle), cos_t, sin_t * libm.sin(angle)])
             normals[sel] = nrm
             points[sel] = np.array([cx, cy, cz]) + r * nrm
         else:  # rect
@@ -348,7 +350,7 @@ class FlameSolver:
     def reaction_rates(self) -> np.ndarray:
         """Burning rate k (1/s) of each particle now: k_chem / (1 + k_chem tau_mix) at or above ignition."""
         t = np.maximum(self.temperature, 1.0)
-        k = self.pre_exponential * np.exp(-self.activation_temperature / t)
+        k = self.pre_exponential * libm.exp(-self.activation_temperature / t)
         k = k / (1.0 + k * self.mixing_time)
         return np.where(self.temperature >= self.ignition_temperature, k, 0.0)
 

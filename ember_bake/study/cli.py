@@ -14,7 +14,7 @@ import click
 @click.option("--vary", "varies", multiple=True, metavar="KEY=V1,V2|A..B",
               help="An axis, varied alone from the --quality base (repeatable): domain.resolution=64,96,128, "
                    "embers.dt=1e-2,1e-3, air.advection=semi_lagrangian,maccormack, "
-                   "air.pressure_tolerance=1e-2,1e-4, embers.scheme=exponential,exponential_midpoint.")
+                   "air.pressure_tolerance=1e-2,1e-4, embers.scheme=exponential,adaptive.")
 @click.option("--qualities", default="preview,production,reference", show_default=True,
               help="Quality presets to bake, comma-separated ('' for none).")
 @click.option("--quality", "base_quality", type=click.Choice(["preview", "production", "reference"]),

@@ -125,7 +125,7 @@ def _reference_setting(scene_path, settings, common, reference_overrides) -> Set
     fine_resolution = int(2 * round(REFERENCE_REFINEMENT * finest / 2))
     derived = [f"domain.resolution={fine_resolution}", f"embers.dt={dt / 2:.6g}",
                f"air.pressure_tolerance={max(tolerance / 10, 1e-9):.3g}", "air.advection=maccormack",
-               "embers.scheme=exponential_midpoint"]
+               "embers.scheme=adaptive"]
     more = derived + reference_overrides
     try:
         scene = load_scene(scene_path, overrides=common + more, quality="reference")

@@ -110,7 +110,7 @@ def _panel(canvas, left, top, key, title, table, axes):
 def _short(row) -> str:
     value = str(row["value"])
     return {"semi_lagrangian": "sl", "maccormack": "mc", "exponential": "exp",
-            "exponential_midpoint": "mid"}.get(value, value)[:9]
+            "exponential_midpoint": "mid", "adaptive": "adapt"}.get(value, value)[:9]
 
 
 def plot_study(path, table) -> str:

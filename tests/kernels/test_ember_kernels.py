@@ -171,7 +171,7 @@ def ember_arrays(n, rng, lo, hi, dimension=3, diameter=0.0252):
             "status": np.zeros(n, dtype=np.int8), "contact": np.zeros(n, dtype=np.int8)}
 
 
-@pytest.mark.parametrize("scheme", ["exponential", "exponential_midpoint"])
+@pytest.mark.parametrize("scheme", sorted(K.SCHEMES))
 @pytest.mark.parametrize("dimension", [2, 3])
 @pytest.mark.parametrize("drag_density", ["ember", "air"])
 def test_paper_kernel_agrees_with_the_general_kernel(scheme, dimension, drag_density):
@@ -279,7 +279,7 @@ def test_schiller_naumann_power_within_3_ulp_of_the_exact_value():
     assert 0.0 <= zero[0] < 1e-200  # Re = 0: G = 1 exactly
 
 
-@pytest.mark.parametrize("scheme", ["exponential", "exponential_midpoint"])
+@pytest.mark.parametrize("scheme", sorted(K.SCHEMES))
 def test_paper_kernel_is_independent_of_the_slot_order(scheme):
     """An ember's step is a function of its own state only: the same embers in another order (so in other
     places of the kernel's blocks, its vector and scalar loops) end bit for bit the same."""
@@ -307,7 +307,7 @@ def test_paper_kernel_is_independent_of_the_slot_order(scheme):
         np.testing.assert_array_equal(results[0][name], results[1][name], err_msg=name)
 
 
-@pytest.mark.parametrize("scheme", ["exponential", "exponential_midpoint"])
+@pytest.mark.parametrize("scheme", sorted(K.SCHEMES))
 def test_paper_kernel_vector_and_scalar_code_agree_bitwise(scheme):
     """Three slots a call leaves the vectorised loops nothing but their scalar remainder; the whole range
     runs (nearly) all vector code. Every ember must end the same either way."""
@@ -329,3 +329,35 @@ def test_paper_kernel_vector_and_scalar_code_agree_bitwise(scheme):
         results.append(arrays)
     for name in start:
         np.testing.assert_array_equal(results[0][name], results[1][name], err_msg=name)
+
+
+@nb.njit
+def _fused(a, b, c, out):
+    for i in range(a.shape[0]):
+        out[i] = K.fma(a[i], b[i], c[i])
+
+
+def test_fma_rounds_once():
+    """K.fma is a*b+c rounded once: against exact rational arithmetic, and unlike the two-rounding a*b+c."""
+    from fractions import Fraction
+
+    rng = np.random.default_rng(9)
+    a, b = rng.normal(size=(2, 2000))
+    c = -a * b * (1.0 + rng.normal(scale=1e-12, size=2000))  # cancellation: where one rounding shows
+    out = np.empty(2000)
+    _fused(a, b, c, out)
+    exact = [float(Fraction(x) * Fraction(y) + Fraction(z)) for x, y, z in zip(a, b, c)]
+    np.testing.assert_array_equal(out, exact)
+    assert np.count_nonzero(out != a * b + c) > 1000
+
+
+def test_no_kernel_lets_the_compiler_contract_or_reorder():
+    """fastmath flags (contract, arcp, reassoc, ...) let LLVM round differently in a vector loop and its scalar
+    remainder, and differently per vector width (CPU): no kernel may use them; fused operations are explicit."""
+    from pathlib import Path
+
+    import ember_bake
+
+    package = Path(ember_bake.__file__).parent
+    offenders = [str(path.relative_to(package)) for path in package.rglob("*.py") if "fastmath=" in path.read_text()]
+    assert offenders == []

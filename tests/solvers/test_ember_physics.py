@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from ember_bake.kernels import staggered
+from ember_bake.kernels.embers import SCHEMES
 from ember_bake.solvers.embers import EmberSolver
 
 G = 9.81
@@ -104,7 +105,7 @@ def test_paper_numbers_in_the_docs():
 
 
 @pytest.mark.parametrize("drag_density", ["ember", "air"])
-@pytest.mark.parametrize("scheme", ["exponential", "exponential_midpoint"])
+@pytest.mark.parametrize("scheme", sorted(SCHEMES))
 def test_terminal_velocity_and_its_approach_in_still_air(drag_density, scheme):
     v_t = terminal_speed(PAPER_DIAMETER, drag_density)
     tau = v_t / G
@@ -230,7 +231,7 @@ def test_vortex_spirals_outward():
     assert spin == pytest.approx(lam.imag, rel=0.01)
 
 
-@pytest.mark.parametrize("scheme, order", [("exponential", 1.0), ("exponential_midpoint", 2.0)])
+@pytest.mark.parametrize("scheme, order", [("exponential", 1.0), ("exponential_midpoint", 2.0), ("adaptive", 2.0)])
 def test_order_of_accuracy(scheme, order):
     """Nonlinear drag (Re ~ 10-100) in the vortex: the error at t = 0.5 s falls as dt^order."""
     reference = run_vortex("exponential_midpoint", 1.25e-4, t_end=0.5, diameter=2e-3, drag_density="air")[3]
@@ -245,12 +246,14 @@ def test_order_of_accuracy(scheme, order):
 
 
 @pytest.mark.parametrize("drag_density", ["ember", "air"])
-def test_stiff_drag_is_stable_and_monotone(drag_density):
+@pytest.mark.parametrize("scheme", ["adaptive", "exponential_midpoint"])
+def test_stiff_drag_is_stable_and_monotone(drag_density, scheme):
     """A 50 um ember with the paper's drag has tau ~ 7 us; at dt = 0.1 s (1.5e4 tau) the speed still rises
-    monotonically to the terminal speed and never overshoots (explicit Euler would explode)."""
+    monotonically to the terminal speed and never overshoots (explicit Euler would explode). The first-order
+    scheme is stable here but overshoots by 2.5 % (C_d frozen at Re = 0): docs/embers.md, "What is guaranteed"."""
     diameter = 5e-5
     v_t = terminal_speed(diameter, drag_density)
-    solver = one_ember(uniform_air(), diameter=diameter, drag_density=drag_density, dt=0.1)
+    solver = one_ember(uniform_air(), diameter=diameter, drag_density=drag_density, dt=0.1, scheme=scheme)
     speeds = []
     for _ in range(40):
         solver.step(0.1)

@@ -179,9 +179,14 @@ EMBERS = Section(
         Key("model", str, "paper", choices=MODELS, doc="Ember model; `paper` is the paper's table of parameters."),
         Key("dt", float, 1e-3, unit="s", min=0.0, exclusive_min=True,
             doc="Largest ember step (paper: 1 ms); the integrator is stable at any step, this bounds accuracy."),
-        Key("scheme", str, "exponential", choices={
-            "exponential": "exact exponential drag with C_d and air frozen at the step start (1st order)",
-            "exponential_midpoint": "the same re-evaluated at the half step (2nd order, two air samples)"},
+        Key("scheme", str, "adaptive", choices={
+            "adaptive": "2nd order: exponential drag with C_d and air at a predicted half step (air from one "
+                        "sample and its gradient), per-ember substeps where the drag is stiff; never overshoots "
+                        "the terminal speed (docs/embers.md)",
+            "exponential": "exact exponential drag with C_d and air frozen at the step start (1st order; "
+                           "overshoots in quadratic drag when dt > tau)",
+            "exponential_midpoint": "the same re-evaluated at the half step (2nd order, two air samples, no "
+                                    "substeps: large errors where C_d changes within a step)"},
             doc="Time integrator of the motion."),
         Key("density", float, 500.0, unit="kg/m^3", min=0.0, exclusive_min=True,
             doc="rho_p of the ember (paper: 500)."),
