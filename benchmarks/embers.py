@@ -8,10 +8,12 @@ timed. Embers are re-sorted by cell every SORT_EVERY steps inside the solver, as
 window is a whole number of those, so the sorting is paid for in the numbers. Each row also carries the
 CPU-time rate (``cpu_rate``: process CPU seconds per step, scaled to the row's thread count) and the load
 average: on a shared machine the wall rate measures the neighbours too.
-Target: >= 40e6 ember-steps/s for 1e6 embers on 2 cores. Also: the same at 32^3 and 256^3 (the cost should
-not depend on the grid beyond interpolation's cache misses), the second-order scheme, and the general kernel
-with what `model: physical` turns on. Timings are noisy on
-a shared machine.
+Target: >= 40e6 ember-steps/s for 1e6 embers on 2 cores. The rows use the scene default scheme (``adaptive``);
+``embers.scheme_cost`` times it side by side with the first-order paper kernel (``exponential``), alternating
+windows so that both see the same spells of a drifting VM, and reports the cost ratio (issue #12: <= 1.25).
+Also: the same at 32^3 and 256^3 (the cost should not depend on the grid beyond interpolation's cache misses),
+the two-sample midpoint scheme, and the general kernel with what `model: physical` turns on. Timings are noisy
+on a shared machine.
 """
 from __future__ import annotations
 
@@ -23,7 +25,10 @@ import numba
 import numpy as np
 
 from ember_bake.kernels.staggered import cell_centres
+from ember_bake.scene.sections.embers import EMBERS
 from ember_bake.solvers.embers import SORT_EVERY, EmberSolver
+
+DEFAULT_SCHEME = next(key.default for key in EMBERS.keys if key.name == "scheme")
 
 
 def make_air(resolution: int):
@@ -49,7 +54,7 @@ def make_air(resolution: int):
 PHYSICAL = {"drag_density": "air", "cooling": "physical", "burning": True, "ground": True}
 
 
-def make_solver(count: int, air, *, scheme: str = "exponential", seed: int = 0, model: str = "paper"
+def make_solver(count: int, air, *, scheme: str = DEFAULT_SCHEME, seed: int = 0, model: str = "paper"
                 ) -> EmberSolver:
     rng = np.random.default_rng(seed)
     options = PHYSICAL if model == "physical" else {}
@@ -66,7 +71,7 @@ def make_solver(count: int, air, *, scheme: str = "exponential", seed: int = 0, 
     return solver
 
 
-def ember_steps_per_second(count: int, resolution: int, threads: int, steps: int, scheme="exponential",
+def ember_steps_per_second(count: int, resolution: int, threads: int, steps: int, scheme=DEFAULT_SCHEME,
                            detail=False, model="paper"):
     """Best of three windows of ``steps`` steps (a multiple of SORT_EVERY includes its share of sorting).
 
@@ -111,6 +116,29 @@ def _row(name, count, resolution, threads, scheme, steps, model="paper"):
                        "load": round(os.getloadavg()[0], 2)}}
 
 
+def scheme_cost(count: int, resolution: int, threads: int, steps: int, schemes, windows: int = 5) -> dict:
+    """Best wall rate (ember-steps/s) of each scheme over ``windows`` windows of ``steps`` steps, the schemes'
+    windows alternating (A B A B ...) so that a slow spell of the machine falls on both."""
+    air = make_air(resolution)
+    solvers = {scheme: make_solver(count, air, scheme=scheme) for scheme in schemes}
+    previous = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    best = {scheme: float("inf") for scheme in schemes}
+    try:
+        for solver in solvers.values():
+            for _ in range(3):
+                solver.step(1e-3)
+        for _ in range(windows):
+            for scheme, solver in solvers.items():
+                started = time.perf_counter()
+                for _ in range(steps):
+                    solver.step(1e-3)
+                best[scheme] = min(best[scheme], (time.perf_counter() - started) / steps)
+    finally:
+        numba.set_num_threads(previous)
+    return {scheme: count / seconds for scheme, seconds in best.items()}
+
+
 def run(quick: bool) -> list:
     rows = []
     parallel = numba.config.NUMBA_NUM_THREADS
@@ -118,13 +146,23 @@ def run(quick: bool) -> list:
     thread_counts = sorted({1, parallel})
     for count in counts:
         for threads in thread_counts:
-            rows.append(_row(f"embers.step.{count}", count, 128, threads, "exponential", _steps(count, quick)))
+            rows.append(_row(f"embers.step.{count}", count, 128, threads, DEFAULT_SCHEME, _steps(count, quick)))
     big = counts[-1]
     for resolution in ((32,) if quick else (32, 256)):
-        rows.append(_row(f"embers.step.{big}.grid{resolution}", big, resolution, parallel, "exponential",
+        rows.append(_row(f"embers.step.{big}.grid{resolution}", big, resolution, parallel, DEFAULT_SCHEME,
                          _steps(big, quick)))
+    rates = scheme_cost(big, 128, parallel, _steps(big, quick) // (4 if big >= 1_000_000 else 1),
+                        (DEFAULT_SCHEME, "exponential"), windows=3 if quick else 6)
+    params = {"embers": big, "grid": "128^3", "threads": parallel, "load": round(os.getloadavg()[0], 2),
+              "windows": "alternating, best of each"}
+    for scheme, rate in rates.items():
+        rows.append({"name": f"embers.scheme_cost.{scheme}", "value": rate, "unit": "ember-steps/s",
+                     "params": {**params, "scheme": scheme}})
+    rows.append({"name": "embers.scheme_cost.ratio", "value": rates["exponential"] / rates[DEFAULT_SCHEME],
+                 "unit": "x", "params": {**params, "of": f"{DEFAULT_SCHEME} over exponential (cost per ember-step)",
+                                         "target": "<= 1.25"}})
     rows.append(_row(f"embers.step.{big}.midpoint", big, 128, parallel, "exponential_midpoint", _steps(big, quick)))
-    rows.append(_row(f"embers.step.{big}.physical", big, 128, parallel, "exponential", _steps(big, quick),
+    rows.append(_row(f"embers.step.{big}.physical", big, 128, parallel, DEFAULT_SCHEME, _steps(big, quick),
                      model="physical"))
     return rows
 

@@ -19,9 +19,12 @@ Re = rho_a |du| d / mu). Schiller-Naumann (the paper's C_d): G = 1 + 0.15 Re^0.6
 
 Integrator: with G and u_a frozen over the step the ODE is linear with constant coefficients and is solved
 exactly (exponential integrator), so every dt/tau is stable and the new velocity is a convex combination of
-the old one and the local terminal velocity u_a + tau g_eff. ``SCHEME_EXPONENTIAL`` freezes them at the start
-of the step (first order); ``SCHEME_EXPONENTIAL_MIDPOINT`` re-evaluates them at the half step (second order).
-Both are exact for Stokes drag in uniform air.
+the old one and the local terminal velocity u_a + tau g_eff for the frozen tau. ``SCHEME_EXPONENTIAL`` freezes
+them at the start of the step (first order, the paper's); ``SCHEME_EXPONENTIAL_MIDPOINT`` re-samples them after
+an exact half step (second order, two air samples); ``SCHEME_ADAPTIVE`` (the default) takes them at a bounded
+predicted half step, the air from the same samples and their gradient, with per-ember substeps where the drag
+is stiff (second order, never overshoots the terminal speed: see the section "The adaptive scheme" below and
+docs/embers.md). All are exact for Stokes drag in uniform air.
 
 Cooling: ``COOLING_PAPER`` T <- T_s + (T - T_s) exp(-lambda dt) with lambda = -ln(1 - k) / dt_ref (the
 paper's T^{n+1} = (1 - k)(T^n - T_s) + T_s at its own step, independent of dt at any other).

@@ -34,6 +34,11 @@ def log(x):
     return math.log(x)
 
 
+@nb.vectorize(["float64(float64, float64)"], cache=True)
+def power(x, y):
+    return x ** y
+
+
 @nb.vectorize(["float64(float64)"], cache=True)
 def sin(x):
     return math.sin(x)

@@ -248,7 +248,7 @@ class EmberSolver:
             "widths": diameter.copy(),
             "temperature": temperature,
             "age": a["age"][order].copy(),
-            "mass": self.ember_density * math.pi / 6.0 * diameter ** 3,
+            "mass": self.ember_density * math.pi / 6.0 * (diameter * diameter * diameter),  # not ** 3 (libm.py)
             "emission_color": colour,
             "emission_luminance": luminance,
         }

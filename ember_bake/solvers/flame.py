@@ -567,7 +567,7 @@ class FlameSolver:
         ``flame`` (0..1), ``age`` s, ``density`` kg/m^3 (2D kg/m^2)."""
         volume = self.mass / np.maximum(self.density, 1e-12)
         return {"P": self.positions.copy(), "ids": self.ids.copy(), "velocities": self.velocities.copy(),
-                "widths": volume ** (1.0 / self.dimension), "temperature": self.temperature.copy(),
+                "widths": libm.power(volume, 1.0 / self.dimension), "temperature": self.temperature.copy(),
                 "fuel": self.fuel.copy(), "flame": self.flame.copy(), "age": self.age.copy(),
                 "density": self.density.copy()}
 

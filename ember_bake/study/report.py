@@ -20,14 +20,28 @@ PARETO_ERROR = "centreline_T_rel"
 #: The cost the Pareto front and the plot use: the bake process's CPU time (user + system, from wait4).
 #: On a shared machine it is steadier than wall time; with --threads 1 it is the bake's work.
 COST = "cpu_s"
-UNITS = {"trajectory_rms": "m", "max_height_w1": "m", "flight_distance_w1": "m", "landing_w1": "m",
-         "lifetime_w1": "s", "centreline_T_rel": "1", "centreline_v_rel": "1", "heat_rel": "1",
-         "divergence_max": "1/s", "wall_s": "s", "peak_memory_MB": "MB", "cache_MB": "MB"}
+UNITS = {"ember_path_error": "1", "ember_path_error_median": "1", "trajectory_rms": "m", "max_height_w1": "m",
+         "flight_distance_w1": "m", "landing_w1": "m", "lifetime_w1": "s", "centreline_T_rel": "1",
+         "centreline_v_rel": "1", "heat_rel": "1", "divergence_max": "1/s", "wall_s": "s", "peak_memory_MB": "MB",
+         "cache_MB": "MB"}
+
+
+def ember_scheme_errors(settings) -> dict:
+    """(scheme, dt) -> worst and median path error of the ember integrator after one frame against the converged
+    reference of ``study.ember_accuracy`` (150 embers 0.05-50 mm, 0-10 m/s, both drag densities, still, windy
+    and grid air; the paper's constants), for each scheme and ember step the settings use. A property of the
+    integrator at that step, not of the bake: the bake's own ember errors are the distribution columns."""
+    from ember_bake.study.ember_accuracy import accuracy_table
+
+    pairs = sorted({(s.scene.embers.scheme, float(s.scene.embers.dt)) for s in settings
+                    if s.scene.embers.model != "none"})
+    return {(row["scheme"], row["dt"]): row for row in accuracy_table(pairs)} if pairs else {}
 
 
 def rows(measures, reference) -> list:
     """One dict per setting (and a last one for the reference), costs then errors."""
     out = []
+    integrator = ember_scheme_errors([m.setting for m in list(measures) + [reference]])
     for measure in list(measures) + [reference]:
         setting, cost = measure.setting, measure.cost
         records = cost.get("records", [])
@@ -45,6 +59,9 @@ def rows(measures, reference) -> list:
                "speed_clamped": measure.stats_totals.get("air.speed_clamped", 0.0),
                "heat_capped_J": measure.stats_totals.get("air.heat_capped_J", 0.0),
                "reused": bool(measure.reused)}
+        scheme_error = integrator.get((setting.scene.embers.scheme, float(setting.scene.embers.dt)), {})
+        row["ember_path_error"] = float(scheme_error.get("worst_path_error", math.nan))
+        row["ember_path_error_median"] = float(scheme_error.get("median_path_error", math.nan))
         for name in ERROR_COLUMNS:
             row[name] = float(measure.errors.get(name, math.nan))
         for name in ("embers", "embers_common", "trajectory_pairs"):
@@ -99,7 +116,8 @@ def _fmt(value, width=9) -> str:
 
 
 TABLE_COLUMNS = (("name", "setting", 24), ("wall_s", "wall s", 8), ("cpu_s", "cpu s", 7),
-                 ("peak_memory_MB", "mem MB", 7), ("cache_MB", "cache MB", 8), ("trajectory_rms", "traj m", 9),
+                 ("peak_memory_MB", "mem MB", 7), ("cache_MB", "cache MB", 8), ("ember_path_error", "ember dX", 8),
+                 ("trajectory_rms", "traj m", 9),
                  ("max_height_w1", "height m", 9),
                  ("flight_distance_w1", "flight m", 9), ("landing_w1", "land m", 9), ("lifetime_w1", "life s", 9),
                  ("centreline_T_rel", "cl dT", 8), ("centreline_v_rel", "cl v", 8), ("heat_rel", "heat", 8),

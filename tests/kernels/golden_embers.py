@@ -57,7 +57,7 @@ def run(name, steps=25, count=6000):  # > PARALLEL_MIN: the threaded path; the n
     if dimension == 2:
         position[:, 2] = 0.0
         velocity[:, 2] = 0.0
-    diameter = 10.0 ** rng.uniform(-4.3, -1.3, count)  # 0.05-50 mm
+    diameter = libm.exp(rng.uniform(-4.3, -1.3, count) * 2.302585092994046)  # 0.05-50 mm (not 10 ** x: CPU-dispatched)
     arrays = {"position": position, "velocity": velocity, "diameter": diameter, "birth_diameter": diameter.copy(),
               "temperature": rng.uniform(1000.0, 1200.0, count), "age": np.zeros(count),
               "spin": np.zeros((count, 3)), "turbulence": np.zeros((count, 3)),
@@ -89,14 +89,42 @@ def run(name, steps=25, count=6000):  # > PARALLEL_MIN: the threaded path; the n
     return arrays
 
 
+def run_solver(dimension=3, steps=100):
+    """Births on every source shape (sphere, cylinder, disk, box: np.sin/np.cos territory before kernels.libm),
+    stepped through the swirl with the default scheme; the written point attributes (colour included)."""
+    from types import SimpleNamespace
+
+    from ember_bake.solvers.embers import EmberSolver
+
+    cells = (16, 12, 16) if dimension == 3 else (16, 12, 1)
+    (u, v, w), origin, dx = swirl(cells)
+    if dimension == 2:
+        origin = (origin[0], origin[1], -0.5 * dx)
+    air = SimpleNamespace(u=u, v=v, w=w, origin=origin, dx=dx)
+    sources = [SimpleNamespace(shape="sphere", center=(0.0, 0.4, 0.0), radius=0.1, size=None, height=None),
+               SimpleNamespace(shape="cylinder", center=(0.3, 0.0, 0.2), radius=0.08, height=0.3, size=None),
+               SimpleNamespace(shape="disk", center=(-0.3, 0.05, -0.2), radius=0.15, size=None, height=None),
+               SimpleNamespace(shape="box", center=(0.0, 0.1, 0.4), size=(0.2, 0.2, 0.2), radius=None, height=None)]
+    solver = EmberSolver(air=air, dt=1e-3, seed=11, dimension=dimension, birth_rate=3000.0, sources=sources,
+                         birth_diameter_spread=0.5, birth_velocity=(0.5, 2.0, -0.3), birth_spin_rate=20.0)
+    for _ in range(steps):
+        solver.step(1e-3)
+    return {key: np.asarray(value) for key, value in solver.points().items()}
+
+
 def digests_of(arrays):
     """The first 16 hex digits of each array's SHA-256."""
     return {key: hashlib.sha256(np.ascontiguousarray(value).tobytes()).hexdigest()[:16]
             for key, value in sorted(arrays.items())}
 
 
+SOLVER_RUNS = {"solver-births-3d": 3, "solver-births-2d": 2}
+
+
 def digests():
-    return {name: digests_of(run(name)) for name in CONFIGURATIONS}
+    out = {name: digests_of(run(name)) for name in CONFIGURATIONS}
+    out.update({name: digests_of(run_solver(dimension)) for name, dimension in SOLVER_RUNS.items()})
+    return out
 
 
 if __name__ == "__main__":

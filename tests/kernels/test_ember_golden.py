@@ -14,6 +14,11 @@ import pytest
 @pytest.mark.parametrize("name", sorted(golden_embers.CONFIGURATIONS))
 def test_ember_bits_match_the_recorded_ones(name):
     expected = json.loads(golden_embers.GOLDEN.read_text())[name]
-    arrays = golden_embers.run(name)
-    got = {key: value for key, value in golden_embers.digests_of(arrays).items()}
+    assert golden_embers.digests_of(golden_embers.run(name)) == expected
+
+
+@pytest.mark.parametrize("name", sorted(golden_embers.SOLVER_RUNS))
+def test_births_and_written_points_match_the_recorded_ones(name):
+    expected = json.loads(golden_embers.GOLDEN.read_text())[name]
+    got = golden_embers.digests_of(golden_embers.run_solver(golden_embers.SOLVER_RUNS[name]))
     assert got == expected

@@ -45,7 +45,7 @@ def test_plan_varies_one_axis_at_a_time_and_refines_the_reference(scene_path):
     assert len({s.scene.seed for s in settings} | {reference.scene.seed}) == 1  # like with like
     fine = reference.scene
     assert fine.domain.resolution == 30  # 1.5 x the finest studied (20; the file's 16 beats the presets')
-    assert fine.embers.dt <= 1e-3 / 2 and fine.embers.scheme == "exponential_midpoint"
+    assert fine.embers.dt <= 1e-3 / 2 and fine.embers.scheme == "adaptive"
     _, small, _ = plan_study(scene_path, qualities=["preview"], reference_overrides=["domain.resolution=24"])
     assert small.scene.domain.resolution == 24  # --reference-set wins
     with pytest.raises(SceneError, match="expected KEY=V1,V2"):
@@ -87,6 +87,9 @@ def test_study_writes_table_csv_json_and_plot_and_reuses_bakes(scene_path, tmp_p
     assert info["orders"]["embers.dt"]["self"]["trajectory_rms"]["steps"] == [4e-3]  # the finest left out
     assert float(same["dt-4e-3"]["axis_trajectory_rms"]) > 0 and float(same["dt-1e-3"]["axis_trajectory_rms"]) == 0
     assert info["machine"] and len(info["load_average"]) == 3
+    # the ember integrator against its converged reference at each setting's step (study.ember_accuracy)
+    path_error = {row["name"]: float(row["ember_path_error"]) for row in table}
+    assert 0.0 < path_error["dt-1e-3"] < 0.005 and 0.0 < path_error["dt-4e-3"] < 0.02
     image = read_png(out / "study.png")
     assert image.shape[0] > 400 and image.shape[1] == 1080 and (image < 128).any()
 
