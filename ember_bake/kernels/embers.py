@@ -712,20 +712,12 @@ def _paper_rate(ax, ay, az, ux, uy, uz, d, reynolds_per_slip_diameter, rate_per_
 #   predictor (first order, bounded for any k0 dt):  r = min(k0 dt/2, 1), q = min(k0 dt/4, 1)
 #       U_h = U + (a0 - U) r + g_eff min(dt/2, 1/k0),   X_h = X + dt/2 (U + (a0 - U) q) + g_eff dt/2 min(dt/4, 1/k0)
 #   air at the half step from the gradient (the same eight samples, no second gather): a_h = a0 + J (X_h - X)
+#   (J per cell width, the displacement in cell widths)
 #   k_h, beta_h at (a_h - U_h); the exact exponential step of dt with a_h and k_h frozen (exponential_drag_step).
 # The midpoint rule makes it second order; the predictor's r >= 1 - e^{-k0 dt/2} means that a predicted half-step
 # slip never lags the exact one, so the step never carries an ember past its terminal speed (docs/embers.md:
 # "What is guaranteed"). Where beta dt > STIFFNESS_LIMIT at the start or the half step, the step is split into
 # substeps that each satisfy it (at most MAX_SUBSTEPS): the cost lands only on the stiff embers.
-
-
-@nb.njit(inline="always", cache=True)
-def _axis_slope(g, n):
-    """As :func:`_axis`, plus 1.0 where ``g`` lies strictly inside the samples (the interpolant varies along the
-    axis there) and 0.0 where it is clamped (constant extrapolation: no gradient) or ``n == 1``."""
-    inside = 1.0 if (g > 0.0) & (g < n - 1.0) else 0.0
-    i, f = _axis(g, n)
-    return i, f, inside
 
 
 @nb.njit(inline="always", cache=True)
@@ -764,17 +756,21 @@ def _lerp8_slope(f, b, di, dj, dk, fx, fy, fz):
 
 @nb.njit(inline="always", cache=True)
 def _paper_air_slope(uf, vf, wf, dims, x, y, z, ox, oy, oz, inv_dx):
-    """The air (m/s) of :func:`_paper_air` (the same bits) and its gradient d a_i / d x_j (1/s, row-major), that
-    of the trilinear interpolant (zero along an axis where the point is outside the samples)."""
+    """The air (m/s) of :func:`_paper_air` (the same bits) and its derivatives per cell width, d a_i / d g_j
+    (m/s, row-major; g = (x - origin) / dx), those of the trilinear interpolant of the cell the point is in.
+
+    Outside the samples the value is clamped (constant) while the derivative is the boundary cell's: the
+    half-step air it predicts there extrapolates that cell linearly (embers outside the grid are culled or
+    ride uniform air, whose derivatives are zero: an axis of one sample has step 0)."""
     gx = (x - ox) * inv_dx
     gy = (y - oy) * inv_dx
     gz = (z - oz) * inv_dx
-    ixf, fxf, sxf = _axis_slope(gx, dims[0])
-    ixc, fxc, sxc = _axis_slope(gx - 0.5, dims[1])
-    iyf, fyf, syf = _axis_slope(gy, dims[2])
-    iyc, fyc, syc = _axis_slope(gy - 0.5, dims[3])
-    izf, fzf, szf = _axis_slope(gz, dims[4])
-    izc, fzc, szc = _axis_slope(gz - 0.5, dims[5])
+    ixf, fxf = _axis(gx, dims[0])
+    ixc, fxc = _axis(gx - 0.5, dims[1])
+    iyf, fyf = _axis(gy, dims[2])
+    iyc, fyc = _axis(gy - 0.5, dims[3])
+    izf, fzf = _axis(gz, dims[4])
+    izc, fzc = _axis(gz - 0.5, dims[5])
     u_i, u_j, v_i, v_j, w_i, w_j = dims[6], dims[7], dims[8], dims[9], dims[10], dims[11]
     step_xc, step_yc, step_zc = dims[12], dims[13], dims[14]
     bu = np.uint64(ixf * u_i + iyc * u_j + izc)
@@ -786,10 +782,7 @@ def _paper_air_slope(uf, vf, wf, dims, x, y, z, ox, oy, oz, inv_dx):
                                         np.uint64(step_zc), fxc, fyf, fzc)
     az, wz_x, wz_y, wz_z = _lerp8_slope(wf, bw, np.uint64(w_i * step_xc), np.uint64(w_j * step_yc),
                                         np.uint64(min(dims[4] - 1, 1)), fxc, fyc, fzf)
-    return (ax, ay, az,
-            ux_x * (sxf * inv_dx), ux_y * (syc * inv_dx), ux_z * (szc * inv_dx),
-            vy_x * (sxc * inv_dx), vy_y * (syf * inv_dx), vy_z * (szc * inv_dx),
-            wz_x * (sxc * inv_dx), wz_y * (syc * inv_dx), wz_z * (szf * inv_dx))
+    return ax, ay, az, ux_x, ux_y, ux_z, vy_x, vy_y, vy_z, wz_x, wz_y, wz_z
 
 
 @nb.njit(inline="always", cache=True)
@@ -816,9 +809,11 @@ def _rate_and_slope(sx, sy, sz, d, reynolds_coefficient, per_d2, shape, hl_a, hl
 
 
 @nb.njit(inline="always", cache=True)
-def _half_step_air(x, y, z, ux, uy, uz, ax, ay, az, jxx, jxy, jxz, jyx, jyy, jyz, jzx, jzy, jzz, rate, g_eff, dt):
+def _half_step_air(x, y, z, ux, uy, uz, ax, ay, az, jxx, jxy, jxz, jyx, jyy, jyz, jzx, jzy, jzz, rate, g_eff, dt,
+                   inv_dx):
     """The adaptive scheme's predictor: the half-step velocity U_h (m/s) and the air a_h (m/s) at the
-    half-step position, from the air, its gradient and 1/tau at the step start (see the section comment)."""
+    half-step position, from the air, its derivatives per cell width (:func:`_paper_air_slope`) and 1/tau at
+    the step start (see the section comment)."""
     relax = min(0.5 * rate * dt, 1.0)
     drift = min(0.25 * rate * dt, 1.0)
     # min(dt/2, 1/rate) and min(dt/4, 1/rate), dividing only where the minimum is 1/rate (stiff embers).
@@ -827,7 +822,7 @@ def _half_step_air(x, y, z, ux, uy, uz, ax, ay, az, jxx, jxy, jxz, jyx, jyy, jyz
     sx = ax - ux
     sy = ay - uy
     sz = az - uz
-    half = 0.5 * dt
+    half = 0.5 * dt * inv_dx  # the half-step displacement in cell widths
     mx = half * fma(sx, drift, ux)
     my = half * fma(g_eff, sink, fma(sy, drift, uy))
     mz = half * fma(sz, drift, uz)
@@ -864,7 +859,7 @@ def adaptive_motion(uf, vf, wf, dims, ox, oy, oz, inv_dx, x, y, z, ux, uy, uz, d
             h = STIFFNESS_LIMIT / slope
         while True:
             hux, huy, huz, hax, hay, haz = _half_step_air(x, y, z, ux, uy, uz, ax, ay, az, jxx, jxy, jxz, jyx, jyy,
-                                                          jyz, jzx, jzy, jzz, rate, g_eff, h)
+                                                          jyz, jzx, jzy, jzz, rate, g_eff, h, inv_dx)
             half_rate, half_slope, reynolds = _rate_and_slope(hax - hux, hay - huy, haz - huz, d,
                                                               reynolds_coefficient, per_d2, shape, hl_a, hl_b,
                                                               hl_c, hl_d)
@@ -1090,7 +1085,7 @@ def _advance_paper_adaptive_range(uf, vf, wf, dims, ox, oy, oz, dx, pos, vel, di
             hux, huy, huz, hax, hay, haz = _half_step_air(
                 pos[p, 0], pos[p, 1], pos[p, 2], vel[p, 0], vel[p, 1], vel[p, 2], buf[0, k], buf[1, k], buf[2, k],
                 buf[3, k], buf[4, k], buf[5, k], buf[6, k], buf[7, k], buf[8, k], buf[9, k], buf[10, k], buf[11, k],
-                buf[12, k], g_eff, step)
+                buf[12, k], g_eff, step, inv_dx)
             half_rate, half_slope, _ = _rate_and_slope(hax - hux, hay - huy, haz - huz, diameter[p],
                                                        reynolds_coefficient, buf[14, k], SHAPE_SPHERE, 0.0, 0.0,
                                                        0.0, 0.0)
