@@ -3,6 +3,10 @@
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
+# Every pip install below takes `-c $(CONSTRAINTS)`: numpy pinned to the version the venv's python imports
+# (Debian's, the one pyopenvdb is built against), so no package (matplotlib, ...) can pull NumPy 2 in.
+CONSTRAINTS := $(VENV)/constraints.txt
+PIP    := $(PY) -m pip install -q --disable-pip-version-check -c $(CONSTRAINTS)
 SCENE  ?= configs/campfire2d.yaml
 OUT    ?= cache
 export NUMBA_THREADING_LAYER_PRIORITY ?= omp tbb workqueue
@@ -14,8 +18,10 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml tools/ensure-system.sh
 	@bash tools/ensure-system.sh
 	@test -x $(PY) || /usr/bin/python3 -m venv --system-site-packages $(VENV)
-	$(PY) -m pip install -q --disable-pip-version-check -e '.[test]'
-	@$(PY) -c 'import pyopenvdb, numpy, numba, h5py; print("ember-bake env: numpy", numpy.__version__, "numba", numba.__version__, "h5py", h5py.__version__)'
+	@$(PY) -c 'import numpy; print("numpy==" + numpy.__version__)' > $(CONSTRAINTS) \
+		|| { echo "ember-bake: $(PY) imports no numpy (apt-get install python3-numpy)"; rm -f $(CONSTRAINTS); exit 1; }
+	$(PIP) -e '.[test]'
+	@$(PY) -c 'import pyopenvdb, numpy, numba, h5py, PIL, matplotlib; print("ember-bake env: numpy", numpy.__version__, "numba", numba.__version__, "h5py", h5py.__version__, "Pillow", PIL.__version__, "matplotlib", matplotlib.__version__)'
 	@touch $(STAMP)
 
 bake: setup
@@ -30,7 +36,7 @@ bench: setup
 	$(PY) -m benchmarks.run
 
 lint: setup
-	$(PY) -m pip install -q --disable-pip-version-check ruff
+	$(PIP) ruff
 	$(PY) -m ruff check ember_bake tests benchmarks
 
 docs: setup
