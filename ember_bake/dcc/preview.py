@@ -12,7 +12,7 @@ frame is an indexed image (a GIF needs nothing more; PNG frames are written inde
   A bake without a temperature grid uses ``heat`` or ``flame`` (0..1) the same way;
 - embers: discs of their diameter (at least 1.5 px across) with a soft glow, at their own temperature on the
   same map, drawn over the air (the larger ``s`` wins, so the image stays on the map);
-- a frame counter (frame, time, ember count) and a scale bar.
+- a frame counter (frame, time, ember count) and a scale bar, in Pillow's default font.
 
 The colour map: entry ``s`` has the chromaticity of a blackbody at ``1000 K + 2500 K · s`` (ember_bake's own
 Planck × CIE table, ``kernels/ember_color.py``) and the linear brightness ``s^1.5``, sRGB-encoded: black, deep
@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ember_bake.dcc import font, images
+from ember_bake.dcc import images
 from ember_bake.dcc.bakedir import Bake, open_bake, read_scalar_grid
 from ember_bake.errors import CacheError, SceneError
 
@@ -36,6 +36,7 @@ from ember_bake.errors import CacheError, SceneError
 RAMP = 248
 WHITE, GREY, BLACK_OVERLAY = 255, 254, 253
 VIEWS = ("front", "side")
+TEXT_SIZE = 11  # px, the overlay's text at scale 1
 
 
 def _srgb_encode(linear: np.ndarray) -> np.ndarray:
@@ -222,15 +223,16 @@ def overlay(view: View, lines: list[str]) -> np.ndarray:
     longest = max((len(line) for line in lines), default=1)
     scale = 2 if view.height >= 400 and 12 * longest + 16 <= view.width else 1
     pad = 4 * scale
+    size = TEXT_SIZE * scale  # Pillow's default font, not anti-aliased: the mask is one palette entry
     for n, line in enumerate(lines):
-        font.stamp(mask, line, pad, pad + n * 9 * scale, scale)
+        images.stamp(mask, line, pad, pad + n * (TEXT_SIZE + 1) * scale, size)
     length = _nice_length(0.25 * view.width_m)
     bar = max(1, int(round(length * view.ppm)))
     y = view.height - pad - 2 * scale
     mask[y:y + 2 * scale, pad:pad + bar] = True
     mask[y - 3 * scale:y + 2 * scale, pad:pad + scale] = True
     mask[y - 3 * scale:y + 2 * scale, pad + bar - scale:pad + bar] = True
-    font.stamp(mask, _format_length(length), pad + bar + 3 * scale, y - 5 * scale, scale)
+    images.stamp(mask, _format_length(length), pad + bar + 3 * scale, y - 5 * scale, size)
     return mask
 
 

@@ -1,4 +1,4 @@
-"""`ember-bake preview`: the image codecs against their own decoders, and rendered frames that show the fire
+"""`ember-bake preview`: the image files read back through Pillow, and rendered frames that show the fire
 where the bake is hot and the embers where the archive puts them."""
 import time
 
@@ -36,8 +36,8 @@ def test_png_round_trips_indexed_and_rgb(tmp_path, shape):
     assert np.array_equal(images.read_png(tmp_path / "c.png"), rgb)
 
 
-def test_gif_lzw_round_trips_through_an_independent_decoder(tmp_path):
-    """Noise fills the 4096-code table many times (clear codes, 12-bit codes); runs make long codes."""
+def test_gif_round_trips_every_frame_with_its_duration(tmp_path):
+    """Noise, flat frames and runs, on a full 256-colour palette; each frame shows for 1/fps (in hundredths)."""
     rng = np.random.default_rng(2)
     palette = rng.integers(0, 256, (256, 3), dtype=np.uint8)
     frames = [rng.integers(0, 256, (120, 160), dtype=np.uint8),
@@ -52,6 +52,22 @@ def test_gif_lzw_round_trips_through_an_independent_decoder(tmp_path):
     assert len(decoded) == len(frames)
     for got, want in zip(decoded, frames):
         assert np.array_equal(got, palette[want])
+    assert images.gif_durations(tmp_path / "a.gif") == [40] * len(frames)  # 1/24 s, rounded to 4 hundredths
+    writer = images.GifWriter(tmp_path / "d.gif", 160, 120, palette, fps=24)
+    for n, frame in enumerate(frames):
+        writer.add(frame, duration_ms=100 * (n + 1))
+    writer.close()
+    assert images.gif_durations(tmp_path / "d.gif") == [100, 200, 300, 400]
+
+
+def test_overlay_text_is_drawn_in_pillows_default_font():
+    mask = np.zeros((40, 200), bool)
+    images.stamp(mask, "frame 1001", 4, 4, 11)
+    rows, columns = np.nonzero(mask)
+    assert rows.min() >= 4 and rows.max() < 4 + 14 and columns.min() >= 4 and 30 < columns.max() < 120
+    other = np.zeros_like(mask)
+    images.stamp(other, "frame 1002", 4, 4, 11)
+    assert not np.array_equal(mask, other)
 
 
 def _hot_pixels(rgb):
@@ -196,7 +212,7 @@ def test_preview_speed_100_frames_in_seconds(bake2d, tmp_path):
     renderer = preview.FrameRenderer(bake, preview.PreviewSettings())
     writer = images.GifWriter(tmp_path / "t.gif", renderer.view.width, renderer.view.height, renderer.palette, 24)
     renderer.indexed(bake.frames[0])
-    writer.add(renderer.indexed(bake.frames[0]))  # compile the LZW kernel outside the timing
+    writer.add(renderer.indexed(bake.frames[0]))
     started = time.perf_counter()
     for n in range(100):
         writer.add(renderer.indexed(bake.frames[n % len(bake.frames)]))
