@@ -1,7 +1,7 @@
 """ember-bake: a baker for fire with flying embers (Yoshida & Fujishiro), 2D and 3D.
 
 Importing the package prefers numba's OpenMP threading layer: with Debian's libtbb present numba picks
-tbb, whose parallel-loop launch costs ~190 µs against ~3 µs for omp (shared/FACTS.md), which dominates
+tbb, whose parallel-loop launch costs ~190 µs against ~3 µs for omp (docs/facts.md), which dominates
 small grids. A value already in the environment wins.
 """
 import os

@@ -1,7 +1,7 @@
 """How many threads a piece of work gets.
 
 A parallel numba loop costs a few microseconds to launch on an idle machine, but when another process holds
-the cores a two-thread omp loop can wait for a core for milliseconds (shared/FACTS.md: a 64^2 step went from
+the cores a two-thread omp loop can wait for a core for milliseconds (docs/facts.md: a 64^2 step went from
 1 ms to 800 ms). Work too small to gain from a second thread therefore runs on one. Results do not depend on
 the thread count (every parallel reduction sums fixed chunks in a fixed order), so this changes only time.
 """
