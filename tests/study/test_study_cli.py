@@ -45,7 +45,7 @@ def test_plan_varies_one_axis_at_a_time_and_refines_the_reference(scene_path):
     assert len({s.scene.seed for s in settings} | {reference.scene.seed}) == 1  # like with like
     fine = reference.scene
     assert fine.domain.resolution == 30  # 1.5 x the finest studied (20; the file's 16 beats the presets')
-    assert fine.embers.dt <= 1e-3 / 2 and fine.embers.scheme == "exponential_midpoint"
+    assert fine.embers.dt <= 1e-3 / 2 and fine.embers.scheme == "adaptive"  # the second-order default
     _, small, _ = plan_study(scene_path, qualities=["preview"], reference_overrides=["domain.resolution=24"])
     assert small.scene.domain.resolution == 24  # --reference-set wins
     with pytest.raises(SceneError, match="expected KEY=V1,V2"):
