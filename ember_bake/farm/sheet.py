@@ -5,144 +5,48 @@ small RGB array; the sheet is put together where ``ember-bake wedge`` runs. The 
 preview renderer's (``ember_bake.dcc.preview.render_preview``, one frame) where it is installed and works;
 otherwise a simple temperature image: the volume's temperature (a 2D slice, or the maximum along z in 3D) on a
 fixed fire scale from ambient to ambient + 1200 K, with the embers drawn as dots in their emission colour.
-No imaging library is needed: PNG is written with zlib, labels with a built-in 5x7 font.
+The PNG and the labels (Pillow's default font) go through Pillow, as the DCC preview's (``ember_bake.dcc.images``).
 """
 
 from __future__ import annotations
 
 import math
-import struct
-import zlib
 from pathlib import Path
 
 import numpy as np
+
+from ember_bake.dcc import images
 
 TEMPERATURE_SPAN_K = 1200.0
 BACKGROUND = (24, 24, 28)
 TEXT = (235, 235, 235)
 PREVIEW_HEIGHT = 160
 
-# ----------------------------------------------------------------------------------------------- PNG
-
-
-def _chunk(kind: bytes, data: bytes) -> bytes:
-    return (
-        struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
-    )
+# ----------------------------------------------------------------------------------------------- PNG, text
+# Pillow, through the DCC preview's helpers (``ember_bake.dcc.images``): PNG files and Pillow's default font.
+TEXT_SIZE = 11  # px
+CHAR_H = 13     # px a label line
 
 
 def png_bytes(image: np.ndarray) -> bytes:
     """An 8-bit RGB PNG of ``image`` (H, W, 3) uint8, row 0 at the top."""
-    image = np.ascontiguousarray(image, dtype=np.uint8)
-    height, width = image.shape[:2]
-    raw = np.zeros((height, width * 3 + 1), np.uint8)
-    raw[:, 1:] = image.reshape(height, -1)
-    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
-    return (
-        b"\x89PNG\r\n\x1a\n"
-        + _chunk(b"IHDR", header)
-        + _chunk(b"IDAT", zlib.compress(raw.tobytes(), 6))
-        + _chunk(b"IEND", b"")
-    )
+    return images.png_bytes(image)
 
 
 def read_png(path) -> np.ndarray:
-    """Read back a PNG written by :func:`png_bytes` (RGB, filter 0) as (H, W, 3) uint8."""
-    data = Path(path).read_bytes()
-    if data[:8] != b"\x89PNG\r\n\x1a\n":
-        raise ValueError(f"{path}: not a PNG file")
-    pos, idat = 8, b""
-    while pos < len(data):
-        (length,) = struct.unpack(">I", data[pos : pos + 4])
-        kind, body = data[pos + 4 : pos + 8], data[pos + 8 : pos + 8 + length]
-        pos += 12 + length
-        if kind == b"IHDR":
-            width, height, depth, colour = struct.unpack(">IIBB", body[:10])
-            if depth != 8 or colour != 2:
-                raise ValueError(f"{path}: only 8-bit RGB is read here")
-        elif kind == b"IDAT":
-            idat += body
-    raw = np.frombuffer(zlib.decompress(idat), np.uint8).reshape(height, width * 3 + 1)
-    if np.any(raw[:, 0] != 0):
-        raise ValueError(f"{path}: only filter type 0 is read here")
-    return raw[:, 1:].reshape(height, width, 3).copy()
-
-
-# ----------------------------------------------------------------------------------------------- font
-_GLYPHS = {
-    "A": ".###. #...# #...# ##### #...# #...# #...#",
-    "B": "####. #...# #...# ####. #...# #...# ####.",
-    "C": ".###. #...# #.... #.... #.... #...# .###.",
-    "D": "####. #...# #...# #...# #...# #...# ####.",
-    "E": "##### #.... #.... ####. #.... #.... #####",
-    "F": "##### #.... #.... ####. #.... #.... #....",
-    "G": ".###. #...# #.... #.### #...# #...# .####",
-    "H": "#...# #...# #...# ##### #...# #...# #...#",
-    "I": ".###. ..#.. ..#.. ..#.. ..#.. ..#.. .###.",
-    "J": "..### ...#. ...#. ...#. ...#. #..#. .##..",
-    "K": "#...# #..#. #.#.. ##... #.#.. #..#. #...#",
-    "L": "#.... #.... #.... #.... #.... #.... #####",
-    "M": "#...# ##.## #.#.# #.#.# #...# #...# #...#",
-    "N": "#...# #...# ##..# #.#.# #..## #...# #...#",
-    "O": ".###. #...# #...# #...# #...# #...# .###.",
-    "P": "####. #...# #...# ####. #.... #.... #....",
-    "Q": ".###. #...# #...# #...# #.#.# #..#. .##.#",
-    "R": "####. #...# #...# ####. #.#.. #..#. #...#",
-    "S": ".#### #.... #.... .###. ....# ....# ####.",
-    "T": "##### ..#.. ..#.. ..#.. ..#.. ..#.. ..#..",
-    "U": "#...# #...# #...# #...# #...# #...# .###.",
-    "V": "#...# #...# #...# #...# #...# .#.#. ..#..",
-    "W": "#...# #...# #...# #.#.# #.#.# #.#.# .#.#.",
-    "X": "#...# #...# .#.#. ..#.. .#.#. #...# #...#",
-    "Y": "#...# #...# .#.#. ..#.. ..#.. ..#.. ..#..",
-    "Z": "##### ....# ...#. ..#.. .#... #.... #####",
-    "0": ".###. #...# #..## #.#.# ##..# #...# .###.",
-    "1": "..#.. .##.. ..#.. ..#.. ..#.. ..#.. .###.",
-    "2": ".###. #...# ....# ...#. ..#.. .#... #####",
-    "3": "####. ....# ....# .###. ....# ....# ####.",
-    "4": "...#. ..##. .#.#. #..#. ##### ...#. ...#.",
-    "5": "##### #.... ####. ....# ....# #...# .###.",
-    "6": "..##. .#... #.... ####. #...# #...# .###.",
-    "7": "##### ....# ...#. ..#.. .#... .#... .#...",
-    "8": ".###. #...# #...# .###. #...# #...# .###.",
-    "9": ".###. #...# #...# .#### ....# ...#. .##..",
-    ".": "..... ..... ..... ..... ..... .##.. .##..",
-    ",": "..... ..... ..... ..... .##.. ..#.. .#...",
-    "=": "..... ..... ##### ..... ##### ..... .....",
-    "-": "..... ..... ..... ##### ..... ..... .....",
-    "+": "..... ..#.. ..#.. ##### ..#.. ..#.. .....",
-    "_": "..... ..... ..... ..... ..... ..... #####",
-    ":": "..... .##.. .##.. ..... .##.. .##.. .....",
-    "/": "....# ....# ...#. ..#.. .#... #.... #....",
-    "[": ".###. .#... .#... .#... .#... .#... .###.",
-    "]": ".###. ...#. ...#. ...#. ...#. ...#. .###.",
-    "(": "...#. ..#.. .#... .#... .#... ..#.. ...#.",
-    ")": ".#... ..#.. ...#. ...#. ...#. ..#.. .#...",
-    "?": ".###. #...# ....# ...#. ..#.. ..... ..#..",
-    "%": "##..# ##..# ...#. ..#.. .#... #..## #..##",
-    "'": "..#.. ..#.. ..... ..... ..... ..... .....",
-    " ": "..... ..... ..... ..... ..... ..... .....",
-}
-FONT = {
-    char: np.array([[c == "#" for c in row] for row in rows.split()], bool) for char, rows in _GLYPHS.items()
-}
-CHAR_W, CHAR_H = 6, 9  # 5x7 glyph plus spacing
+    """A PNG file as (H, W, 3) uint8 RGB."""
+    return images.read_png(path)
 
 
 def text_width(text: str) -> int:
-    return CHAR_W * len(text)
+    return int(math.ceil(images.font(TEXT_SIZE).getlength(text)))
 
 
 def draw_text(image: np.ndarray, x: int, y: int, text: str, colour=TEXT) -> None:
-    """Draw ``text`` (upper case; unknown characters as '?') with its top-left corner at (x, y), clipped."""
-    height, width = image.shape[:2]
-    for index, char in enumerate(text.upper()):
-        glyph = FONT.get(char, FONT["?"])
-        x0 = x + index * CHAR_W
-        ys, xs = np.nonzero(glyph)
-        ys, xs = ys + y, xs + x0
-        keep = (ys >= 0) & (ys < height) & (xs >= 0) & (xs < width)
-        image[ys[keep], xs[keep]] = colour
+    """Draw ``text`` in Pillow's default font (not anti-aliased) with its top-left corner at (x, y), clipped."""
+    mask = np.zeros(image.shape[:2], bool)
+    images.stamp(mask, text, x, y, TEXT_SIZE)
+    image[mask] = colour
 
 
 # ----------------------------------------------------------------------------------------------- colours
@@ -165,7 +69,6 @@ def _dcc_preview(directory, frame, height):
     import tempfile
 
     try:
-        from ember_bake.dcc.images import read_png as read_dcc_png
         from ember_bake.dcc.preview import PreviewSettings, render_preview
     except ImportError:
         return None
@@ -176,7 +79,7 @@ def _dcc_preview(directory, frame, height):
             render_preview(
                 directory, str(target), frames=frames, settings=PreviewSettings(height=int(height))
             )
-            image = np.asarray(read_dcc_png(target))
+            image = np.asarray(images.read_png(target))
     except Exception as error:  # noqa: BLE001 - another engineer's renderer must not fail a finished wedge
         import logging
 
@@ -281,7 +184,7 @@ def contact_sheet(tiles: list, *, columns: int | None = None, title: str = "") -
             ox = x + (tile_w - pad - w) // 2
             sheet[y + image_h - h : y + image_h, ox : ox + w] = picture
         else:
-            draw_text(sheet, x + 4, y + image_h // 2, "NO PREVIEW")
+            draw_text(sheet, x + 4, y + image_h // 2, "no preview")
         for number, line in enumerate(lines):
             draw_text(sheet, x, y + image_h + 4 + number * CHAR_H, line)
     return sheet
