@@ -1095,6 +1095,7 @@ def _advance_paper_adaptive_range(uf, vf, wf, dims, ox, oy, oz, dx, pos, vel, di
             buf[12, k] = half_rate
             buf[15, k] = max(buf[13, k], half_slope) * step > STIFFNESS_LIMIT
         local = 0
+        stiff = 0
         for k in range(n):
             p = b0 + k
             if status[p] != ALIVE:
@@ -1104,31 +1105,49 @@ def _advance_paper_adaptive_range(uf, vf, wf, dims, ox, oy, oz, dx, pos, vel, di
             if per_ember:
                 step = dt_each[p - start]
                 decay = math.exp(-cooling_rate * step)
-            if buf[15, k] != 0.0:
-                nx, ny, nz, nux, nuy, nuz, _, _ = adaptive_motion(
-                    uf, vf, wf, dims, ox, oy, oz, inv_dx, pos[p, 0], pos[p, 1], pos[p, 2], vel[p, 0], vel[p, 1],
-                    vel[p, 2], diameter[p], step, g_eff, reynolds_coefficient, rate_coefficient, SHAPE_SPHERE, 0.0,
-                    0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-            else:
-                nx, ny, nz, nux, nuy, nuz = exponential_drag_step(pos[p, 0], pos[p, 1], pos[p, 2], vel[p, 0],
-                                                                  vel[p, 1], vel[p, 2], buf[0, k], buf[1, k],
-                                                                  buf[2, k], g_eff, buf[12, k], step)
-            pos[p, 0] = nx
-            pos[p, 1] = ny
-            pos[p, 2] = nz
-            vel[p, 0] = nux
-            vel[p, 1] = nuy
-            vel[p, 2] = nuz
             t_p = fma(temperature[p] - t_s, decay, t_s)
             temperature[p] = t_p
             age[p] += step
             if t_p <= t_ext:
                 status[p] = EXTINGUISHED
                 local += 1
-            elif cull & ((nx < lo_x) | (nx > hi_x) | (ny < lo_y) | (ny > hi_y)
-                         | (cull_z & ((nz < lo_z) | (nz > hi_z)))):  # bitwise: with `or` nothing vectorises
+            if buf[15, k] != 0.0:  # stiff: moved by the loop below; a call in this loop costs every ember
+                buf[15, k] = 2.0  # (the registers it clobbers are spilled around it)
+                stiff += 1
+                continue
+            nx, ny, nz, nux, nuy, nuz = exponential_drag_step(pos[p, 0], pos[p, 1], pos[p, 2], vel[p, 0],
+                                                              vel[p, 1], vel[p, 2], buf[0, k], buf[1, k],
+                                                              buf[2, k], g_eff, buf[12, k], step)
+            pos[p, 0] = nx
+            pos[p, 1] = ny
+            pos[p, 2] = nz
+            vel[p, 0] = nux
+            vel[p, 1] = nuy
+            vel[p, 2] = nuz
+            if (status[p] == ALIVE) & cull & ((nx < lo_x) | (nx > hi_x) | (ny < lo_y) | (ny > hi_y)
+                                              | (cull_z & ((nz < lo_z) | (nz > hi_z)))):
                 status[p] = LEFT_DOMAIN
                 local += 1
+        if stiff:
+            for k in range(n):
+                p = b0 + k
+                if buf[15, k] != 2.0:  # not stiff, or dead before this step
+                    continue
+                step = dt_each[p - start] if per_ember else dt
+                nx, ny, nz, nux, nuy, nuz, _, _ = adaptive_motion(
+                    uf, vf, wf, dims, ox, oy, oz, inv_dx, pos[p, 0], pos[p, 1], pos[p, 2], vel[p, 0], vel[p, 1],
+                    vel[p, 2], diameter[p], step, g_eff, reynolds_coefficient, rate_coefficient, SHAPE_SPHERE, 0.0,
+                    0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+                pos[p, 0] = nx
+                pos[p, 1] = ny
+                pos[p, 2] = nz
+                vel[p, 0] = nux
+                vel[p, 1] = nuy
+                vel[p, 2] = nuz
+                if (status[p] == ALIVE) & cull & ((nx < lo_x) | (nx > hi_x) | (ny < lo_y) | (ny > hi_y)
+                                                  | (cull_z & ((nz < lo_z) | (nz > hi_z)))):
+                    status[p] = LEFT_DOMAIN
+                    local += 1
         died += local
     return died
 
