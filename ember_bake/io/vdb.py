@@ -226,6 +226,7 @@ def write_frame_vdb(
     })
     for grid in grids:
         grid.transform = vdb.createLinearTransform(matrix)
+    # pyopenvdb.write ignores a failed stream: atomic_write's free-space check stands in for the error it drops.
     atomic_write(path, lambda tmp: vdb.write(tmp, grids=grids, metadata=file_metadata))
     return path
 

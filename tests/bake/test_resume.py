@@ -226,3 +226,49 @@ def test_a_frame_is_journaled_before_its_state_is_saved(scene_path, tmp_path, mo
     monkeypatch.setattr(bake_module.Baker, "_save_state", save_after_checking)
     bake_module.Baker(load_scene(scene_path), out_dir=tmp_path, frames=(1, 3)).run()
     assert checked == [(1, True), (2, True), (3, True)]
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A tmpfs mount (root only) whose size the test sets with ``resize(bytes)``; unmounted afterwards."""
+    import os
+
+    mount = tmp_path / "disk"
+    mount.mkdir()
+    if os.geteuid() != 0:
+        pytest.skip("mounting a small tmpfs needs root")
+    started = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", str(mount)], capture_output=True)
+    if started.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {started.stderr.decode().strip()}")
+
+    def resize(size_bytes):
+        subprocess.run(["mount", "-o", f"remount,size={int(size_bytes)}", str(mount)], check=True)
+
+    try:
+        yield mount, resize
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], capture_output=True)
+
+
+def test_a_full_disk_stops_with_exit_3_and_resume_finishes_identically(scene_path, reference, small_disk):
+    """ENOSPC (or a filesystem left under atomic.LOW_SPACE) ends the bake with exit 3 naming the file and the
+    free space; every frame under its final name is complete (vdb_print reads it); after space is freed,
+    --resume finishes a bake identical to an uninterrupted one."""
+    from ember_bake.io.atomic import LOW_SPACE
+    from ember_bake.io.manifest import directory_bytes
+
+    mount, resize = small_disk
+    total = directory_bytes(reference)
+    resize(LOW_SPACE + total // 2)  # room for about half of the bake
+    out = mount / "bake"
+    done = bake(scene_path, out, check=False)
+    assert done.returncode == 3, done.stderr
+    assert "bytes free on its filesystem" in done.stderr and "--resume" in done.stderr
+    assert "Traceback" not in done.stderr
+    written = sorted((out / "vdb").glob("*.vdb"))
+    assert 0 < len(written) < 14
+    for path in written:
+        assert subprocess.run(["vdb_print", str(path)], capture_output=True).returncode == 0, path
+    resize(64 * 2 ** 20)
+    bake(scene_path, out, "--resume")
+    assert_same_bake(reference, out)
