@@ -26,6 +26,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import subprocess
+import sys
 import tempfile
 
 import numpy as np
@@ -366,6 +368,41 @@ def _complete_entries(index: np.ndarray, lengths: dict) -> np.ndarray:
     return index[:n]
 
 
+SWMR_PROBE_SECONDS = 10.0  # a damaged archive's SWMR open is given this long in a child process
+
+
+def _open_for_reading(h5py, path):
+    """(h5py.File, swmr) for reading ``path``.
+
+    A closed archive opens plainly: there a damaged byte of metadata fails its checksum at once. Only an
+    archive still marked open for writing (a live bake, or one killed mid-bake) needs SWMR; HDF5's SWMR reader
+    retries a failed checksum with growing sleeps for minutes (it may be a writer's half-flushed page), so
+    that open is first tried in a child process and given SWMR_PROBE_SECONDS: a damaged archive is then
+    reported within seconds instead of hanging the bake or ``info``."""
+    try:
+        return h5py.File(path, "r"), False
+    except OSError as error:
+        if "already open for write" not in str(error):
+            raise
+    # the probe reads every piece of metadata the reader touches (root attributes, the index, each dataset)
+    probe = ("import sys, h5py\n"
+             "f = h5py.File(sys.argv[1], 'r', swmr=True)\n"
+             "dict(f.attrs)\n"
+             "f['frames'].shape, f['frames'][...]\n"
+             "[(dict(d.attrs), d.shape, d.dtype) for d in f['points'].values()]\n"
+             "f.close()\n")
+    try:
+        done = subprocess.run([sys.executable, "-c", probe, path], capture_output=True, text=True,
+                              timeout=SWMR_PROBE_SECONDS)
+    except subprocess.TimeoutExpired:
+        raise CacheError(f"cannot read ember archive {path}: damaged (its metadata fails its checksums; HDF5's "
+                         f"SWMR reader still retrying after {SWMR_PROBE_SECONDS:g} s)") from None
+    if done.returncode != 0:
+        last = (done.stderr.strip().splitlines() or ["unknown error"])[-1]
+        raise CacheError(f"cannot read ember archive {path}: damaged ({last[:300]})")
+    return h5py.File(path, "r", swmr=True), True
+
+
 class EmberArchiveReader:
     """Reads an ember archive, also while its writer is still appending (SWMR): call :meth:`refresh` to see
     new frames. Arrays come back in the file's axes (see ``up_axis``); ``read_frame(f, sim_axes=True)``
@@ -376,15 +413,9 @@ class EmberArchiveReader:
         self.path = os.fspath(path)
         self._file = None
         try:
-            try:
-                self._file = h5py.File(self.path, "r", swmr=True)
-                self.swmr = True
-            except OSError as error:
-                if "No such file" in str(error):
-                    raise
-                # a file without the 1.10 superblock SWMR needs (not written by ember-bake) opens plainly
-                self._file = h5py.File(self.path, "r")
-                self.swmr = False
+            self._file, self.swmr = _open_for_reading(h5py, self.path)
+        except CacheError:
+            raise
         except (OSError, ValueError, RuntimeError) as error:
             raise CacheError(f"cannot read ember archive {self.path}: {error}") from error
         try:
