@@ -26,6 +26,7 @@ import numpy as np
 
 from ember_bake.errors import CacheError, Interrupted, SceneError, SimulationError
 from ember_bake.io.atomic import atomic_write
+from ember_bake.io.lock import BakeLock
 from ember_bake.io.manifest import (
     JOURNAL_NAME,
     MANIFEST_NAME,
@@ -221,7 +222,7 @@ class Baker:
     """Bakes ``scene`` into ``out_dir``: volumes, the ember archive, the manifest and resumable state."""
 
     def __init__(self, scene, *, out_dir=None, frames=None, resume: bool = False, overwrite: bool = False,
-                 reporter=None):
+                 reporter=None, break_lock: bool = False, command: str | None = None):
         self.scene = scene
         self.out_dir = Path(out_dir if out_dir is not None else scene.output.directory)
         first, last = frames if frames is not None else (scene.scene.frame_start, scene.scene.frame_end)
@@ -234,6 +235,8 @@ class Baker:
         self.resume = resume
         self.overwrite = overwrite
         self.reporter = reporter
+        self.break_lock = break_lock
+        self.command = command
         self.manifest: dict = {}
 
     # ------------------------------------------------------------------ paths
@@ -257,14 +260,17 @@ class Baker:
         return self.out_dir / name if name else None
 
     # ------------------------------------------------------------------ directory guard
-    def _prepare_directory(self) -> int | None:
-        """Check what the directory holds; return the frame to resume after (None: start fresh)."""
+    def _make_directory(self) -> None:
         try:
             self.out_dir.mkdir(parents=True, exist_ok=True)
         except OSError as error:
             raise CacheError(f"{self.out_dir}: cannot create the bake directory ({error.strerror})") from None
         if not os.access(self.out_dir, os.W_OK):
             raise CacheError(f"{self.out_dir}: the bake directory is not writable")
+
+    def _prepare_directory(self) -> int | None:
+        """Check what the directory holds; return the frame to resume after (None: start fresh). The caller
+        holds the directory's lock."""
         previous = read_manifest(self.out_dir)
         if previous is None:
             if self.resume:
@@ -468,6 +474,13 @@ class Baker:
 
     # ------------------------------------------------------------------ the loop
     def run(self) -> BakeSummary:
+        """Bake, holding the bake directory's lock (:mod:`ember_bake.io.lock`) from before it looks at the
+        directory (the guards, --overwrite's removals, --resume's choice of state) until the last write."""
+        self._make_directory()
+        with BakeLock(self.out_dir, command=self.command, break_stale=self.break_lock):
+            return self._run_locked()
+
+    def _run_locked(self) -> BakeSummary:
         started = wallclock.perf_counter()
         scene = self.scene
         resume_frame = self._prepare_directory()

@@ -74,11 +74,14 @@ def cli():
               help="DCC naming of the caches (same as --set output.profile=...): blender names vel `velocity`.")
 @click.option("--resume", is_flag=True, help="Continue a bake of the same scene from its last saved frame.")
 @click.option("--overwrite", is_flag=True, help="Replace a previous bake in the directory.")
+@click.option("--break-lock", is_flag=True,
+              help="Take the bake directory's lock from a holder that no longer runs (network filesystems).")
 @click.option("--progress", type=click.Choice(["auto", "bar", "json", "none"]), default="auto", show_default=True,
               help="Progress display: a bar, one JSON line per frame (farm logs), or nothing.")
 @click.option("--threads", type=int, default=None, help="Bound the CPU threads (also NUMBA_NUM_THREADS).")
 @click.option("-v", "--verbose", count=True, help="Log solver details to stderr (-vv for more).")
-def bake(scene_path, frames, out_dir, overrides, quality, profile, resume, overwrite, progress, threads, verbose):
+def bake(scene_path, frames, out_dir, overrides, quality, profile, resume, overwrite, break_lock, progress, threads,
+         verbose):
     """Bake SCENE: one .vdb per frame, one ember archive, a manifest."""
     _limit_threads(threads)
     _configure_logging(verbose)
@@ -92,7 +95,7 @@ def bake(scene_path, frames, out_dir, overrides, quality, profile, resume, overw
         overrides = list(overrides) + [f"output.profile={profile}"]
     scene = load_scene(scene_path, overrides=overrides, quality=quality)
     baker = Baker(scene, out_dir=out_dir, frames=_frames(frames), resume=resume, overwrite=overwrite,
-                  reporter=make_reporter(progress))
+                  break_lock=break_lock, reporter=make_reporter(progress))
     baker.run()
 
 
