@@ -40,6 +40,7 @@ from ember_bake.io.manifest import (
     read_manifest,
     write_json_atomic,
 )
+from ember_bake.io.paths import confined
 from ember_bake.kernels.threads import threads_for
 
 log = logging.getLogger("ember_bake.bake")
@@ -225,9 +226,10 @@ class Baker:
                  reporter=None, break_lock: bool = False, command: str | None = None):
         self.scene = scene
         self.out_dir = Path(out_dir if out_dir is not None else scene.output.directory)
-        first, last = frames if frames is not None else (scene.scene.frame_start, scene.scene.frame_end)
-        if first < scene.scene.frame_start:
-            raise SceneError(f"--frames {first}-{last}: the scene starts at frame {scene.scene.frame_start} "
+        start, end = scene.scene.frame_start, scene.scene.frame_end
+        first, last = frames if frames is not None else (start, end)
+        if first < start:
+            raise SceneError(f"--frames {first}-{last}: the scene starts at frame {start} "
                              "(scene.frame_start); a bake cannot begin before it")
         if last < first:
             raise SceneError(f"--frames {first}-{last}: the last frame is before the first")
@@ -238,26 +240,36 @@ class Baker:
         self.break_lock = break_lock
         self.command = command
         self.manifest: dict = {}
+        # --overwrite: (path as the manifest lists it, why it was kept) for each file it did not remove
+        self.overwrite_kept: list = []
 
     # ------------------------------------------------------------------ paths
     @property
     def state_path(self) -> Path:
-        return self.out_dir / STATE_DIR / STATE_NAME
+        return confined(self.out_dir, f"{STATE_DIR}/{STATE_NAME}")
 
     @property
     def previous_state_path(self) -> Path:
-        return self.out_dir / STATE_DIR / PREVIOUS_STATE_NAME
+        return confined(self.out_dir, f"{STATE_DIR}/{PREVIOUS_STATE_NAME}")
 
     def vdb_path(self, frame: int) -> Path | None:
         from ember_bake.io.paths import expand
 
         template = self.scene.output.vdb
-        return self.out_dir / expand(template, frame) if template else None
+        return confined(self.out_dir, expand(template, frame)) if template else None
 
     @property
     def embers_path(self) -> Path | None:
         name = self.scene.output.embers
-        return self.out_dir / name if name else None
+        return confined(self.out_dir, name) if name else None
+
+    @property
+    def flame_points_path(self) -> Path | None:
+        """The SPH particles' point cache (``flame.write_points``); None when the scene writes none."""
+        flame = self.scene.flame
+        if self.scene.flame.model != "sph" or not flame.get("write_points", False) or not flame.get("points_file"):
+            return None
+        return confined(self.out_dir, flame.points_file)
 
     # ------------------------------------------------------------------ directory guard
     def _make_directory(self) -> None:
@@ -271,6 +283,7 @@ class Baker:
     def _prepare_directory(self) -> int | None:
         """Check what the directory holds; return the frame to resume after (None: start fresh). The caller
         holds the directory's lock."""
+        self._target_paths()  # every path it will write lies inside the directory (CacheError otherwise)
         previous = read_manifest(self.out_dir)
         if previous is None:
             if self.resume:
@@ -280,6 +293,8 @@ class Baker:
                 raise CacheError(f"{self.out_dir}: already holds {clash[0].name} (and {len(clash) - 1} more) "
                                  "that this bake would overwrite, with no ember-bake manifest; choose another "
                                  "--out or pass --overwrite")
+            for path in clash:
+                log.warning("--overwrite: %s holds no ember-bake manifest; overwriting %s", self.out_dir, path)
             return None
         same_scene = previous.get("scene_hash") == self.scene.hash
         if self.overwrite:
@@ -318,10 +333,7 @@ class Baker:
         """The last frame every existing point archive holds completely (None: no archive to wait for)."""
         from ember_bake.io.points import EmberArchiveReader
 
-        paths = [self.embers_path] if self.embers_path is not None else []
-        flame_points = getattr(self.scene.flame, "points_file", None)
-        if getattr(self.scene.flame, "write_points", False) and flame_points:
-            paths.append(self.out_dir / flame_points)
+        paths = [path for path in (self.embers_path, self.flame_points_path) if path is not None]
         limit = None
         for path in paths:
             if not path.exists():
@@ -338,32 +350,95 @@ class Baker:
             limit = last if limit is None else min(limit, last)
         return limit
 
+    def _target_paths(self, frames=None) -> list:
+        """The files this bake writes (the volumes of ``frames``, default every frame it writes)."""
+        embers = self.embers_path if self.scene.embers.model != "none" else None
+        paths = [path for path in (embers, self.flame_points_path) if path is not None]
+        if self.scene.output.vdb and self.scene.output.grids and self.scene.air.model == "grid":
+            frames = range(self.first_frame, self.last_frame + 1) if frames is None else frames
+            paths += [self.vdb_path(frame) for frame in frames]
+        return paths
+
     def _foreign_files(self) -> list:
-        candidates = [self.embers_path] if self.embers_path else []
-        if self.scene.output.vdb:
-            candidates += [self.vdb_path(f) for f in (self.first_frame, self.last_frame)]
-        return [path for path in candidates if path is not None and path.exists()]
+        return [path for path in self._target_paths((self.first_frame, self.last_frame)) if path.exists()]
 
     def _remove_previous(self, previous: dict) -> None:
-        """--overwrite: remove exactly the files the previous bake lists, nothing else."""
-        for record in previous.get("frames", {}).values():
-            for entry in record.get("files", {}).values():
-                path = self.out_dir / entry["path"]
-                if path.exists():
-                    path.unlink()
-        embers = previous.get("embers_archive")
-        if embers and (self.out_dir / embers).exists():
-            (self.out_dir / embers).unlink()
-        flame_points = previous.get("flame_points_archive")
-        if flame_points and (self.out_dir / flame_points).exists():
-            (self.out_dir / flame_points).unlink()
-        if (self.out_dir / STATE_DIR).exists():
-            shutil.rmtree(self.out_dir / STATE_DIR)
+        """--overwrite: remove the files the previous bake lists, each only where it lies inside the bake
+        directory and still is what that bake wrote (the SHA-256 the manifest records; for an archive or a
+        volume it records none of, the scene hash in the file's metadata). Every other file is kept and
+        reported (``overwrite_kept``, a warning each). When a kept file is one this bake would write, the bake
+        is refused before anything is removed."""
+        scene_hash = previous.get("scene_hash")
+        root = self.out_dir.resolve()
+        doomed: dict = {}  # relative path (normalised) -> path, removed once every file is checked
+
+        def written_by_previous(path: Path, sha256) -> str | None:
+            if isinstance(sha256, str):
+                return None if file_sha256(path) == sha256 else "its SHA-256 is not the one the manifest records"
+            found = _file_scene_hash(path)
+            if found is None:
+                return "the manifest records no checksum for it and it names no scene hash"
+            return None if found == scene_hash else f"it is another scene's file (scene hash {found})"
+
+        def consider(relative, sha256=None) -> None:
+            try:
+                path = confined(self.out_dir, relative)
+            except (CacheError, TypeError, ValueError) as error:
+                self._keep(relative, f"not inside the bake directory: {error}")
+                return
+            key = str(path.relative_to(root))
+            if key in doomed or (not path.exists() and not path.is_symlink()):
+                return
+            if path.is_symlink() or not path.is_file():
+                self._keep(relative, "not a regular file")
+                return
+            reason = written_by_previous(path, sha256)
+            if reason is not None:
+                self._keep(relative, reason)
+                return
+            doomed[key] = path
+
+        # Both the manifest's frames and the journal's (it is ahead of the manifest in a bake that was killed).
+        frames = previous.get("frames") if isinstance(previous.get("frames"), dict) else {}
+        seen = set()
+        for record in list(frames.values()) + list(read_journal(self.out_dir).values()):
+            files = record.get("files") if isinstance(record, dict) else None
+            for entry in (files.values() if isinstance(files, dict) else ()):
+                if isinstance(entry, dict) and entry.get("path") is not None:
+                    if (str(entry["path"]), str(entry.get("sha256"))) not in seen:
+                        seen.add((str(entry["path"]), str(entry.get("sha256"))))
+                        consider(entry["path"], entry.get("sha256"))
+        if previous.get("embers_archive"):
+            consider(previous["embers_archive"], previous.get("embers_sha256"))
+        if previous.get("flame_points_archive"):
+            consider(previous["flame_points_archive"])
+        # Files of this bake's own names the manifest does not list (a kill between a volume's rename and its
+        # journal line leaves one): removed when their metadata names the previous scene.
+        targets = {str(path.relative_to(root)): path for path in self._target_paths()}
+        for relative in targets:
+            if relative not in {os.path.normpath(kept) for kept, _ in self.overwrite_kept}:
+                consider(relative)
+        blocking = [(relative, reason) for relative, reason in self.overwrite_kept
+                    if os.path.normpath(relative) in targets]
+        if blocking:
+            relative, reason = blocking[0]
+            raise CacheError(f"{self.out_dir}: --overwrite kept {relative} ({reason}) and this bake would write "
+                             f"over it{f' (and {len(blocking) - 1} more)' if len(blocking) > 1 else ''}; move "
+                             "it away or delete it yourself, or choose another --out; nothing was removed")
+        for path in doomed.values():
+            path.unlink(missing_ok=True)
+        state_dir = self.out_dir / STATE_DIR
+        if state_dir.is_symlink():
+            self._keep(STATE_DIR, "a symbolic link, not the bake's own state directory")
+        elif state_dir.is_dir():
+            shutil.rmtree(state_dir)
         for name in (MANIFEST_NAME, RESOLVED_SCENE_NAME):
-            if (self.out_dir / name).exists():
-                (self.out_dir / name).unlink()
-        if self.embers_path is not None and self.embers_path.exists():
-            self.embers_path.unlink()
+            if (self.out_dir / name).exists() or (self.out_dir / name).is_symlink():
+                (self.out_dir / name).unlink()  # the name only: a symbolic link's target is not touched
+
+    def _keep(self, relative, reason: str) -> None:
+        self.overwrite_kept.append((str(relative), reason))
+        log.warning("--overwrite kept %s: %s", relative, reason)
 
     # ------------------------------------------------------------------ state
     def _save_state(self, solvers: Solvers, frame: int, sim_time: float) -> None:
@@ -415,7 +490,7 @@ class Baker:
             tolerance=self.scene.output.tolerance,
             background={name: (ambient if name == "temperature" else 0.0) for name in fields},
             up_axis=self.scene.scene.up_axis)
-        return {"vdb": {"path": str(path.relative_to(self.out_dir)), "sha256": file_sha256(path),
+        return {"vdb": {"path": str(path.relative_to(self.out_dir.resolve())), "sha256": file_sha256(path),
                         "bytes": path.stat().st_size}}
 
     def _metadata(self, frame: int, sim_time: float) -> dict:
@@ -452,11 +527,11 @@ class Baker:
         """The SPH particles' own point cache (``flame.write_points``), in the ember archive's format at
         ``flame.points_file``; None when the scene does not ask for it. Appended right after the embers."""
         flame = self.scene.flame
-        if solvers.flame is None or not getattr(flame, "write_points", False) or not flame.points_file:
+        path = self.flame_points_path
+        if solvers.flame is None or path is None:
             return None
         from ember_bake.io.points import EmberArchiveWriter, recover_archive
 
-        path = self.out_dir / flame.points_file
         path.parent.mkdir(parents=True, exist_ok=True)
         mode = "w"
         if resume_frame is not None and path.exists():
@@ -501,7 +576,13 @@ class Baker:
                 self.reporter.finish(summary)
             return summary
         self.manifest = self._new_manifest(previous, resume_frame)
-        (self.out_dir / RESOLVED_SCENE_NAME).write_text(scene.to_yaml(), encoding="utf-8")
+        resolved_text = scene.to_yaml()
+
+        def write_resolved(temporary):
+            with open(temporary, "w", encoding="utf-8") as handle:
+                handle.write(resolved_text)
+
+        atomic_write(str(self.out_dir / RESOLVED_SCENE_NAME), write_resolved)  # replaces a link, never follows it
         self._write_manifest()
 
         write_embers = solvers.embers is not None and self.embers_path is not None
@@ -565,7 +646,7 @@ class Baker:
 
     @property
     def journal_path(self) -> Path:
-        return self.out_dir / STATE_DIR / JOURNAL_NAME
+        return confined(self.out_dir, f"{STATE_DIR}/{JOURNAL_NAME}")
 
     def _new_manifest(self, previous: dict | None, resume_frame: int | None) -> dict:
         """The manifest of this run: what a resumed bake keeps of the previous one, and the frame journal
@@ -623,6 +704,28 @@ def _state_file_frame(path: Path) -> int | None:
     except (OSError, ValueError, KeyError):
         log.warning("%s: unreadable solver state, ignored", path)
         return None
+
+
+def _file_scene_hash(path: Path) -> str | None:
+    """The scene hash in a volume's or a point archive's metadata (what the baker writes); None if unreadable."""
+    try:
+        with open(path, "rb") as handle:
+            magic = handle.read(8)
+    except OSError:
+        return None
+    try:
+        if magic == b"\x89HDF\r\n\x1a\n":
+            from ember_bake.io.points import EmberArchiveReader
+
+            with EmberArchiveReader(path) as archive:
+                found = archive.metadata.get("scene_hash")
+        else:
+            import pyopenvdb
+
+            found = pyopenvdb.readMetadata(str(path)).get("scene_hash")
+    except Exception:  # noqa: BLE001 - a damaged or foreign file: it names no scene
+        return None
+    return found if isinstance(found, str) else None
 
 
 def _thread_count() -> int:

@@ -15,8 +15,9 @@ from __future__ import annotations
 import glob
 import os
 import re
+from pathlib import Path
 
-from ember_bake.errors import SceneError
+from ember_bake.errors import CacheError, SceneError
 
 # `$F` followed by an optional single digit 2-9 (Houdini reads `$F10` as `$F1` + "0": not supported, a 1 is no
 # pad), or `${F}` / `${F4}`, or a run of `#`.
@@ -126,3 +127,36 @@ def find_frames(template: str | os.PathLike) -> dict[int, str]:
         if expand(template, frame) == path:
             found[frame] = path
     return dict(sorted(found.items()))
+
+
+def outside_problem(relative: str | os.PathLike) -> str | None:
+    """Why ``relative`` cannot name a file inside a bake directory (None: it can, as far as its text goes).
+
+    The one rule for every path the baker writes or deletes (``output.vdb``, ``output.embers``,
+    ``flame.points_file``, the files a manifest lists): relative, and no ``..`` component. The scene's checks
+    report it with the key; :func:`confined` applies it again, with symbolic links resolved, to each path at
+    the moment it is written or deleted.
+    """
+    text = os.fspath(relative)
+    if not text:
+        return "is empty"
+    if os.path.isabs(text) or text.startswith("~"):
+        return "is an absolute path; give a path relative to the bake directory"
+    if ".." in re.split(r"[/\\]", text):
+        return "leads out of the bake directory ('..')"
+    return None
+
+
+def confined(directory: str | os.PathLike, relative: str | os.PathLike) -> Path:
+    """``directory / relative`` if it lies inside ``directory`` once symbolic links are resolved; a
+    :class:`~ember_bake.errors.CacheError` naming the path otherwise (see :func:`outside_problem`)."""
+    problem = outside_problem(relative)
+    if problem is not None:
+        raise CacheError(f"{os.fspath(relative)!r} {problem} ({directory})")
+    root = Path(directory).resolve()
+    path = root / os.fspath(relative)
+    resolved = path.resolve()
+    if resolved != root and root not in resolved.parents:
+        raise CacheError(f"{os.fspath(relative)!r} leads out of the bake directory {root} (to {resolved}, "
+                         "through a symbolic link)")
+    return path

@@ -22,9 +22,13 @@ def run(scene) -> list:
         if not has_frame_token(template):
             problems.append(Problem("output.vdb", f"{template!r} has no frame token ($F4 or ####): every frame "
                                                   "would overwrite the last"))
-    if template and (template.startswith("/") or ".." in template.split("/")):
-        problems.append(Problem("output.vdb", f"{template!r} must be a relative path inside the bake directory"))
-    embers = scene.output.embers
-    if embers and (embers.startswith("/") or ".." in embers.split("/")):
-        problems.append(Problem("output.embers", f"{embers!r} must be a relative path inside the bake directory"))
+    from ember_bake.io.paths import outside_problem
+
+    # Every file the baker writes lies inside the bake directory (the one rule: io.paths.outside_problem).
+    for key, value in (("output.vdb", template), ("output.embers", scene.output.embers),
+                       ("flame.points_file", scene.flame.get("points_file"))):
+        problem = outside_problem(value) if value else None
+        if problem is not None:
+            problems.append(Problem(key, f"{value!r} {problem}: it must be a relative path inside the bake "
+                                         "directory"))
     return problems
