@@ -233,6 +233,10 @@ class Baker:
                              "(scene.frame_start); a bake cannot begin before it")
         if last < first:
             raise SceneError(f"--frames {first}-{last}: the last frame is before the first")
+        if last > end:
+            raise SceneError(f"--frames {first}-{last}: the scene's frames are {start}-{end} (scene.frame_start to "
+                             f"scene.frame_end); to bake further raise scene.frame_end, e.g. --set "
+                             f"scene.frame_end={last} (it is not part of the scene hash: --resume continues)")
         self.first_frame, self.last_frame = int(first), int(last)
         self.resume = resume
         self.overwrite = overwrite

@@ -54,7 +54,7 @@ def _section_markdown(section: Section, path: str, out: list) -> None:
             if key.min is not None:
                 bounds.append(f"{'>' if key.exclusive_min else '≥'} {key.min:g}")
             if key.max is not None:
-                bounds.append(f"≤ {key.max:g}")
+                bounds.append(f"≤ {key.max}" if isinstance(key.max, int) else f"≤ {key.max:g}")
             if bounds:
                 doc += f" ({', '.join(bounds)})"
             out.append(f"| `{key.name}` | {key.type_name()} | {_default_text(key)} | {key.unit} | {doc} |")

@@ -23,6 +23,10 @@ SECTION_ORDER = ("scene", "domain", "air", "flame", "embers", "output")
 # Keys that change where or how much is written, not what is simulated: left out of the scene hash so
 # that a longer frame range or another directory can resume the same simulation.
 _UNHASHED = {("scene", "frame_end"), ("output", "directory")}
+# Bounds on what a scene file may cost to read: its size, and the nodes of its YAML once aliases are expanded
+# (a few lines of anchors and aliases can expand to billions of nodes: the "billion laughs").
+MAX_SCENE_BYTES = 16 * 1024 * 1024
+MAX_SCENE_NODES = 100_000
 
 
 def sections() -> dict:
@@ -80,15 +84,28 @@ class Scene:
 
 
 def read_yaml(path: Path) -> tuple[Any, dict]:
-    """The YAML document at ``path`` and a map from dotted key paths to 1-based line numbers."""
+    """The YAML document at ``path`` and a map from dotted key paths to 1-based line numbers.
+
+    Reading is bounded: at most :data:`MAX_SCENE_BYTES` (a device or a pipe that never ends, ``/dev/zero``, is
+    refused after that many bytes) and :data:`MAX_SCENE_NODES` YAML nodes with every alias expanded.
+    """
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        with open(path, "rb") as handle:
+            data = handle.read(MAX_SCENE_BYTES + 1)
     except FileNotFoundError:
         raise SceneError(f"{path}: scene file not found") from None
     except IsADirectoryError:
         raise SceneError(f"{path}: is a directory, not a scene file") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise SceneError(f"{path}: cannot read the scene file ({error})") from None
+    except OSError as error:
+        raise SceneError(f"{path}: cannot read the scene file ({error.strerror or error})") from None
+    if len(data) > MAX_SCENE_BYTES:
+        raise SceneError(f"{path}: the scene file is larger than {MAX_SCENE_BYTES // (1024 * 1024)} MiB; a scene "
+                         "is a few kB of YAML (is this the right file?)")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise SceneError(f"{path}: cannot read the scene file: not UTF-8 text ({error.reason} at byte "
+                         f"{error.start})") from None
     try:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.YAMLError as error:
@@ -96,16 +113,23 @@ def read_yaml(path: Path) -> tuple[Any, dict]:
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(error, "problem", None) or str(error)
         raise SceneError(f"{path}: not valid YAML{where}: {problem}") from None
+    except RecursionError:
+        raise SceneError(f"{path}: the YAML is nested too deeply to be a scene") from None
     if node is None:
         return {}, {}
     lines: dict = {}
     constructor = yaml.SafeLoader("")
     try:
-        value = _to_python(node, "", lines, constructor)
+        value = _to_python(node, "", lines, constructor, [MAX_SCENE_NODES])
     except _DuplicateKey as duplicate:
         raise SceneError(f"{path}: line {duplicate.line}: key {duplicate.path} is given twice") from None
+    except _TooLarge as large:
+        raise SceneError(f"{path}: the YAML expands to more than {MAX_SCENE_NODES} values (at line {large.line}); "
+                         "anchors and aliases (&name / *name) that repeat each other are refused") from None
     except yaml.YAMLError as error:
         raise SceneError(f"{path}: not valid YAML: {error}") from None
+    except RecursionError:
+        raise SceneError(f"{path}: the YAML is nested too deeply to be a scene") from None
     return value, lines
 
 
@@ -114,28 +138,55 @@ class _DuplicateKey(Exception):
         self.path, self.line = path, line
 
 
+class _TooLarge(Exception):
+    def __init__(self, line: int):
+        self.line = line
+
+
 _PLAIN_TAGS = {"tag:yaml.org,2002:map", "tag:yaml.org,2002:seq"}
 
 
-def _to_python(node, path: str, lines: dict, constructor) -> Any:
+def _to_python(node, path: str, lines: dict, constructor, budget: list) -> Any:
+    """Plain Python data of ``node``; ``budget[0]`` counts down the nodes visited (an alias is visited again
+    each time it is used, so this bounds the expanded size) and ``budget[1:]`` are the collections being
+    converted (an alias inside its own anchor is one of them)."""
+    budget[0] -= 1
+    if budget[0] < 0:
+        raise _TooLarge(node.start_mark.line + 1)
     if isinstance(node, (yaml.MappingNode, yaml.SequenceNode)) and node.tag not in _PLAIN_TAGS:
         raise yaml.YAMLError(f"line {node.start_mark.line + 1}: tag {node.tag!r} is not allowed in a scene")
+    if isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
+        if any(node is outer for outer in budget[1:]):
+            raise yaml.YAMLError(f"line {node.start_mark.line + 1}: an alias (*name) inside its own anchor "
+                                 "(&name) makes an endless value")
+        budget.append(node)
+        try:
+            return _collection_to_python(node, path, lines, constructor, budget)
+        finally:
+            budget.pop()
+    return constructor.construct_object(node, deep=True)
+
+
+def _collection_to_python(node, path: str, lines: dict, constructor, budget: list) -> Any:
     if isinstance(node, yaml.MappingNode):
         out = {}
         for key_node, value_node in node.value:
+            if not isinstance(key_node, yaml.ScalarNode):
+                raise yaml.YAMLError(f"line {key_node.start_mark.line + 1}: a key must be a plain name, not a "
+                                     f"{'list' if isinstance(key_node, yaml.SequenceNode) else 'mapping'}")
             key = constructor.construct_object(key_node, deep=True)
             child = f"{path}.{key}" if path else str(key)
             if key in out:
                 raise _DuplicateKey(child, key_node.start_mark.line + 1)
             lines[child] = key_node.start_mark.line + 1
-            out[key] = _to_python(value_node, child, lines, constructor)
+            out[key] = _to_python(value_node, child, lines, constructor, budget)
         return out
     if isinstance(node, yaml.SequenceNode):
         items = []
         for index, item in enumerate(node.value):
             child = f"{path}[{index}]"
             lines[child] = item.start_mark.line + 1
-            items.append(_to_python(item, child, lines, constructor))
+            items.append(_to_python(item, child, lines, constructor, budget))
         return items
     return constructor.construct_object(node, deep=True)
 
@@ -242,7 +293,9 @@ def resolve_scene(raw: Any, lines: dict, *, overrides=(), source: str = "<scene>
         if parts[0] in schema:  # `--set air=still` then `--set air.wind=...`
             raw[parts[0]] = _expand_shorthands(schema[parts[0]], raw[parts[0]])
         dotted = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in parts).lstrip(".")
-        lines[dotted] = "--set"
+        for known in [k for k in lines if k == dotted or k.startswith((dotted + ".", dotted + "["))]:
+            del lines[known]  # the file's lines of what this override replaced
+        lines[dotted] = ("--set", text.strip())
 
     problems: list[Problem] = []
     for name in raw:
@@ -330,6 +383,9 @@ def _format_problems(source: str, problems: list, lines: dict) -> str:
     body = []
     for problem in problems:
         line = _line_of(problem.path, lines)
-        where = "--set " if line == "--set" else (f"line {line}: " if line else "")
+        if isinstance(line, tuple):  # ("--set", "KEY=VALUE"): the value came from the command line
+            where = f"--set {line[1]}: "
+        else:
+            where = f"line {line}: " if line else ""
         body.append(f"  {where}{problem.path}: {problem.message}")
     return "\n".join([head] + body)

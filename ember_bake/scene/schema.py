@@ -96,7 +96,10 @@ class Key:
                 raise Problem(path, f"{value!r} is not allowed{hint}; allowed: {', '.join(self.choices)}")
             return value
         if self.type is int:
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or float(value) != int(value):
+            if isinstance(value, float) and not math.isfinite(value):
+                raise Problem(path, f"{value!r} is not a finite number: an integer is needed here")
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or (
+                    isinstance(value, float) and not value.is_integer()):
                 raise Problem(path, f"{value!r} is not an integer")
             number = int(value)
             self._check_range(number, path)
@@ -136,7 +139,10 @@ class Key:
         if isinstance(value, bool):
             raise Problem(path, f"{value!r} is not a number{self._unit_text()}")
         if isinstance(value, (int, float)):
-            number = float(value)
+            try:
+                number = float(value)
+            except OverflowError:  # an integer beyond the largest float
+                raise Problem(path, f"{value!r} is not a finite number (too large)") from None
         elif isinstance(value, str):
             number = parse_quantity(value, self.unit, path)
         else:
@@ -149,17 +155,22 @@ class Key:
         unit = f" {self.unit}" if self.unit else ""
         if self.min is not None:
             if self.exclusive_min and number <= self.min:
-                raise Problem(path, f"{number:g}{unit} must be greater than {self.min:g}{unit}")
+                raise Problem(path, f"{_show(number)}{unit} must be greater than {_show(self.min)}{unit}")
             if not self.exclusive_min and number < self.min:
-                raise Problem(path, f"{number:g}{unit} must be at least {self.min:g}{unit}")
+                raise Problem(path, f"{_show(number)}{unit} must be at least {_show(self.min)}{unit}")
         if self.max is not None and number > self.max:
-            raise Problem(path, f"{number:g}{unit} must be at most {self.max:g}{unit}")
+            raise Problem(path, f"{_show(number)}{unit} must be at most {_show(self.max)}{unit}")
 
     def _unit_text(self) -> str:
         return f", in {self.unit}" if self.unit else ""
 
     def _choices_text(self) -> str:
         return f"; allowed: {', '.join(self.choices)}" if self.choices else ""
+
+
+def _show(number) -> str:
+    """A number for a message: integers exactly (however large), floats as ``%g``."""
+    return str(number) if isinstance(number, int) else f"{number:g}"
 
 
 def parse_quantity(text: str, unit: str, path: str) -> float:

@@ -116,7 +116,7 @@ def test_set_overrides_validate_like_the_file(tmp_path):
     assert scene.seed == 7 and scene.domain.resolution == 40
     with pytest.raises(SceneError) as caught:
         load_scene(path, overrides=["domain.resolution=-3"])
-    assert "--set domain.resolution: -3 must be at least 4" in str(caught.value)
+    assert "--set domain.resolution=-3: domain.resolution: -3 must be at least 4" in str(caught.value)
     with pytest.raises(SceneError, match="expected KEY=VALUE"):
         load_scene(path, overrides=["domain.resolution"])
 
