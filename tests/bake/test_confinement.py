@@ -185,3 +185,26 @@ def test_overwrite_of_an_interrupted_bake_removes_its_archive_by_scene_hash(scen
         Baker(scene, out_dir=bake_dir, overwrite=True).run()
     assert file_sha256(bake_dir / "e.embers.h5") == before
     assert (bake_dir / "vdb/f.0001.vdb").exists() and (bake_dir / "manifest.json").exists()  # nothing removed
+
+
+def test_overwrite_removes_an_unjournaled_volume_of_the_previous_scene(scene_path, tmp_path):
+    """A kill between a volume's rename and its journal line leaves a volume no record lists: its metadata
+    names the previous scene, so --overwrite may remove it; another scene's volume there stops the bake."""
+    bake_dir = tmp_path / "bake"
+    scene = load_scene(scene_path)
+    Baker(scene, out_dir=bake_dir).run()
+    _edit_manifest(bake_dir, lambda manifest: manifest["frames"].pop("3"))
+    journal = bake_dir / ".ember-bake/frames.jsonl"
+    journal.write_text("".join(line + "\n" for line in journal.read_text().splitlines()
+                               if json.loads(line)["frame"] != 3))
+    baker = Baker(scene, out_dir=bake_dir, overwrite=True)
+    baker.run()
+    assert baker.overwrite_kept == [] and (bake_dir / "vdb/f.0003.vdb").exists()
+
+    other = load_scene(scene_path, overrides=["scene.seed=9"])
+    _edit_manifest(bake_dir, lambda manifest: (manifest["frames"].pop("3"), manifest.update(scene_hash="0" * 16)))
+    journal.write_text("")
+    before = file_sha256(bake_dir / "vdb/f.0003.vdb")
+    with pytest.raises(CacheError, match=r"vdb/f\.0003\.vdb .*another scene's file"):
+        Baker(other, out_dir=bake_dir, overwrite=True).run()
+    assert file_sha256(bake_dir / "vdb/f.0003.vdb") == before
