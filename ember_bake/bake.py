@@ -555,6 +555,9 @@ class Baker:
     def run(self) -> BakeSummary:
         """Bake, holding the bake directory's lock (:mod:`ember_bake.io.lock`) from before it looks at the
         directory (the guards, --overwrite's removals, --resume's choice of state) until the last write."""
+        from ember_bake.scene.memory import check_fits
+
+        check_fits(self.scene, self.last_frame)  # before anything is allocated or written
         self._make_directory()
         with BakeLock(self.out_dir, command=self.command, break_stale=self.break_lock):
             return self._run_locked()

@@ -108,12 +108,18 @@ def validate(scene_path, overrides, quality, as_json):
     """Print SCENE fully resolved (defaults, preset, units), or its errors."""
     from ember_bake.scene import load_scene
     from ember_bake.scene.docs import format_resolved
+    from ember_bake.scene.memory import available_bytes, estimate, format_bytes
 
     scene = load_scene(scene_path, overrides=overrides, quality=quality)
     if as_json:
         click.echo(json.dumps(scene.to_dict(), indent=1))
     else:
         click.echo(format_resolved(scene), nl=False)
+        available, source = available_bytes()
+        lines = estimate(scene).lines()
+        if available is not None:
+            lines[0] += f" ({format_bytes(available)} available: {source})"
+        click.echo("".join(f"# {line}\n" for line in lines), nl=False)
 
 
 @cli.command()
