@@ -81,6 +81,9 @@ class BakeLock:
         handle = self._lock_current()
         if handle is None:
             holder = self._holder_record()
+            if holder is None:  # an empty record: perhaps the holder has just finished (release empties it)
+                handle = self._lock_current()
+        if handle is None:
             if not self.break_stale:
                 raise CacheError(
                     f"{self.directory}: another bake is using this directory: {describe_holder(holder)}. "
