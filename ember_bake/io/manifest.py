@@ -82,9 +82,12 @@ def read_manifest(directory: Path) -> dict | None:
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as error:
-        raise CacheError(f"{path}: unreadable manifest ({error}); move the directory aside or use --overwrite")
-    if data.get("schema") != MANIFEST_SCHEMA:
-        raise CacheError(f"{path}: not an ember-bake manifest (schema {data.get('schema')!r})")
+        raise CacheError(f"{path}: unreadable manifest ({error}); nothing in the directory can be checked against "
+                         "it, so nothing is overwritten (not with --overwrite either): move the directory aside")
+    if not isinstance(data, dict) or data.get("schema") != MANIFEST_SCHEMA:
+        schema = data.get("schema") if isinstance(data, dict) else None
+        raise CacheError(f"{path}: not an ember-bake manifest (schema {schema!r}); nothing is overwritten (not "
+                         "with --overwrite either): move the directory aside")
     return data
 
 

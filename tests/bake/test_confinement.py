@@ -208,3 +208,16 @@ def test_overwrite_removes_an_unjournaled_volume_of_the_previous_scene(scene_pat
     with pytest.raises(CacheError, match=r"vdb/f\.0003\.vdb .*another scene's file"):
         Baker(other, out_dir=bake_dir, overwrite=True).run()
     assert file_sha256(bake_dir / "vdb/f.0003.vdb") == before
+
+
+@pytest.mark.parametrize("text", ["[]", "{\"schema\": \"someone-else\"}", "{not json"])
+def test_a_manifest_that_is_not_one_stops_even_overwrite(scene_path, tmp_path, capsys, text):
+    bake_dir = tmp_path / "bake"
+    bake_dir.mkdir()
+    (bake_dir / "manifest.json").write_text(text)
+    (bake_dir / "e.embers.h5").write_bytes(b"whose?")
+    for extra in ([], ["--overwrite"]):
+        code, err = run_main(["bake", scene_path, "--out", bake_dir, "--progress", "none", *extra], capsys)
+        assert code == 3 and "manifest" in err and "move the directory aside" in err and "Traceback" not in err
+    assert (bake_dir / "e.embers.h5").read_bytes() == b"whose?"
+    assert (bake_dir / "manifest.json").read_text() == text
