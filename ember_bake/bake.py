@@ -375,6 +375,7 @@ class Baker:
         scene_hash = previous.get("scene_hash")
         root = self.out_dir.resolve()
         doomed: dict = {}  # relative path (normalised) -> path, removed once every file is checked
+        kept: set = set()  # relative paths (normalised) inside the directory that are kept
 
         def written_by_previous(path: Path, sha256) -> str | None:
             if isinstance(sha256, str):
@@ -391,13 +392,13 @@ class Baker:
                 self._keep(relative, f"not inside the bake directory: {error}")
                 return
             key = str(path.relative_to(root))
-            if key in doomed or (not path.exists() and not path.is_symlink()):
+            if key in kept or (not path.exists() and not path.is_symlink()):
                 return
-            if path.is_symlink() or not path.is_file():
-                self._keep(relative, "not a regular file")
-                return
-            reason = written_by_previous(path, sha256)
-            if reason is not None:
+            reason = "not a regular file" if path.is_symlink() or not path.is_file() else written_by_previous(
+                path, sha256)
+            if reason is not None:  # kept, even where another record of it matched (records that disagree)
+                doomed.pop(key, None)
+                kept.add(key)
                 self._keep(relative, reason)
                 return
             doomed[key] = path
@@ -420,7 +421,7 @@ class Baker:
         # journal line leaves one): removed when their metadata names the previous scene.
         targets = {str(path.relative_to(root)): path for path in self._target_paths()}
         for relative in targets:
-            if relative not in {os.path.normpath(kept) for kept, _ in self.overwrite_kept}:
+            if relative not in doomed and relative not in kept:  # not judged by a record already
                 consider(relative)
         blocking = [(relative, reason) for relative, reason in self.overwrite_kept
                     if os.path.normpath(relative) in targets]

@@ -221,3 +221,18 @@ def test_a_manifest_that_is_not_one_stops_even_overwrite(scene_path, tmp_path, c
         assert code == 3 and "manifest" in err and "move the directory aside" in err and "Traceback" not in err
     assert (bake_dir / "e.embers.h5").read_bytes() == b"whose?"
     assert (bake_dir / "manifest.json").read_text() == text
+
+
+def test_records_that_disagree_keep_the_file(scene_path, tmp_path):
+    """The manifest's checksum of a volume matches, the journal's does not: the file is kept (and blocks)."""
+    bake_dir = tmp_path / "bake"
+    scene = load_scene(scene_path)
+    Baker(scene, out_dir=bake_dir).run()
+    journal = bake_dir / ".ember-bake/frames.jsonl"
+    entries = [json.loads(line) for line in journal.read_text().splitlines()]
+    entries[0]["files"]["vdb"]["sha256"] = "0" * 64
+    journal.write_text("".join(json.dumps(entry) + "\n" for entry in entries))
+    before = file_sha256(bake_dir / "vdb/f.0001.vdb")
+    with pytest.raises(CacheError, match=r"kept vdb/f\.0001\.vdb \(its SHA-256"):
+        Baker(scene, out_dir=bake_dir, overwrite=True).run()
+    assert file_sha256(bake_dir / "vdb/f.0001.vdb") == before
