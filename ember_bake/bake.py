@@ -19,6 +19,7 @@ import resource
 import shutil
 import signal
 import time as wallclock
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -344,8 +345,9 @@ class Baker:
                 continue
             try:
                 reader = EmberArchiveReader(path)
-            except CacheError:
-                return self.scene.scene.frame_start - 1  # unreadable: nothing of it can be kept
+            except CacheError as error:  # cut by a kill while created, or damaged: nothing of it can be kept
+                log.warning("%s; its frames are baked again", error)
+                return self.scene.scene.frame_start - 1
             try:
                 frames = list(reader.frames)
             finally:
@@ -465,7 +467,7 @@ class Baker:
         try:
             with np.load(path, allow_pickle=False) as data:
                 state = {key: data[key] for key in data.files}
-        except (OSError, ValueError) as error:
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as error:
             raise CacheError(f"{path}: unreadable solver state ({error}); bake again with "
                              "--overwrite") from None
         solvers.load_state(state)
@@ -602,6 +604,38 @@ class Baker:
                                 out_dir=self.out_dir)
         records = []
         try:
+            self._bake_frames(solvers, archive, flame_points, next_frame, now, records, write_volumes)
+        except BaseException as error:
+            self._record_failure(error)
+            raise
+        self.manifest["status"] = "complete"
+        if write_embers:
+            self.manifest["embers_sha256"] = file_sha256(self.embers_path)
+        self._write_manifest()
+        summary = BakeSummary(frames=records, wall_s=wallclock.perf_counter() - started, out_dir=self.out_dir,
+                              cache_bytes=directory_bytes(self.out_dir), resumed_from=resume_frame,
+                              peak_memory_bytes=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+        if self.reporter:
+            self.reporter.finish(summary)
+        return summary
+
+    def _record_failure(self, error: BaseException) -> None:
+        """The manifest says how the bake ended on every exit path but a complete one: ``interrupted`` (a
+        signal, Ctrl-C) or ``failed``, with the reason; written even on a nearly full disk (it is small, and
+        ``json`` reports its own write errors)."""
+        interrupted = isinstance(error, (Interrupted, KeyboardInterrupt))
+        self.manifest["status"] = "interrupted" if interrupted else "failed"
+        reason = str(error) or type(error).__name__
+        self.manifest["failure"] = {"type": type(error).__name__, "reason": reason[:2000]}
+        try:
+            write_json_atomic(self.out_dir / MANIFEST_NAME, self.manifest, keep_free=0)
+        except Exception as write_error:  # noqa: BLE001 - the original error is the one to report
+            log.warning("%s: could not record the bake's end in the manifest (%s)", self.out_dir, write_error)
+
+    def _bake_frames(self, solvers, archive, flame_points, next_frame, now, records, write_volumes) -> None:
+        """The frame loop: step, write each frame's caches, journal it, checkpoint; closes the archives."""
+        scene = self.scene
+        try:
             with _StopFlag() as stop:
                 for frame in range(next_frame, self.last_frame + 1):
                     frame_started = wallclock.perf_counter()
@@ -641,16 +675,6 @@ class Baker:
                 archive.close()
             if flame_points is not None:
                 flame_points.close()
-        self.manifest["status"] = "complete"
-        if write_embers:
-            self.manifest["embers_sha256"] = file_sha256(self.embers_path)
-        self._write_manifest()
-        summary = BakeSummary(frames=records, wall_s=wallclock.perf_counter() - started, out_dir=self.out_dir,
-                              cache_bytes=directory_bytes(self.out_dir), resumed_from=resume_frame,
-                              peak_memory_bytes=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
-        if self.reporter:
-            self.reporter.finish(summary)
-        return summary
 
     @property
     def journal_path(self) -> Path:
@@ -703,14 +727,17 @@ class Baker:
 
 
 def _state_file_frame(path: Path) -> int | None:
-    """The frame a saved state belongs to; None when there is none or it is unreadable (cut by a kill)."""
+    """The frame a saved state belongs to; None when there is none or it is damaged (cut by a kill, a full
+    disk, a bad byte): every array is read, so the zip's CRC-32 checks every byte of it."""
     if not path.exists():
         return None
     try:
         with np.load(path, allow_pickle=False) as data:
+            for key in data.files:
+                data[key]
             return int(data["meta/frame"])
-    except (OSError, ValueError, KeyError):
-        log.warning("%s: unreadable solver state, ignored", path)
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as error:
+        log.warning("%s: damaged solver state (%s), ignored", path, error)
         return None
 
 

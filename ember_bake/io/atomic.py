@@ -39,12 +39,13 @@ def describe_error(path: str, error: BaseException) -> str:
     return text
 
 
-def atomic_write(path: str, write) -> None:
+def atomic_write(path: str, write, *, keep_free: int = LOW_SPACE) -> None:
     """Call ``write(tmp)`` for a temporary file beside ``path``, fsync it, check it and rename it over ``path``.
 
-    On any failure - including a filesystem left with less than ``LOW_SPACE`` bytes - the temporary file is
-    removed, the previous ``path`` (if any) is left untouched and a :class:`CacheError` names the path (and
-    the free space, for a full disk).
+    On any failure - including a filesystem left with less than ``keep_free`` bytes (a small file whose
+    writer reports its own errors, such as the manifest that records a failure, may pass 0) - the temporary
+    file is removed, the previous ``path`` (if any) is left untouched and a :class:`CacheError` names the path
+    (and the free space, for a full disk).
     """
     directory = os.path.dirname(os.path.abspath(path))
     try:
@@ -58,9 +59,9 @@ def atomic_write(path: str, write) -> None:
         write(tmp)
         with open(tmp, "rb") as handle:
             os.fsync(handle.fileno())
-        free = free_space(directory)
-        if free is not None and free < LOW_SPACE:
-            raise OSError(errno.ENOSPC, f"No space left on device: under {LOW_SPACE // 2 ** 20} MiB free after "
+        free = free_space(directory) if keep_free > 0 else None
+        if free is not None and free < keep_free:
+            raise OSError(errno.ENOSPC, f"No space left on device: under {keep_free / 2 ** 20:g} MiB free after "
                                         "the write, which may have been cut short")
         os.replace(tmp, path)
     except BaseException as error:

@@ -23,15 +23,19 @@ STATE_DIR = ".ember-bake"
 JOURNAL_NAME = "frames.jsonl"
 
 
-def write_json_atomic(path: Path, data) -> None:
-    """Write ``data`` as JSON to ``path`` atomically (see :mod:`ember_bake.io.atomic`)."""
+def write_json_atomic(path: Path, data, *, keep_free: int | None = None) -> None:
+    """Write ``data`` as JSON to ``path`` atomically (see :mod:`ember_bake.io.atomic`; ``keep_free`` as there,
+    its default unless given)."""
     text = json.dumps(data, indent=1) + "\n"
 
     def write(temporary):
         with open(temporary, "w", encoding="utf-8") as handle:
             handle.write(text)
 
-    atomic_write(str(path), write)
+    if keep_free is None:
+        atomic_write(str(path), write)
+    else:
+        atomic_write(str(path), write, keep_free=keep_free)
 
 
 def file_sha256(path: Path) -> str:

@@ -486,7 +486,11 @@ class EmberArchiveReader:
         for name in (names or self.attributes):
             if name not in self.attributes:
                 raise CacheError(f"ember archive {self.path} has no attribute {name!r}")
-            array = self._file["points"][name][start:stop]
+            try:
+                array = self._file["points"][name][start:stop]
+            except (OSError, RuntimeError, ValueError) as error:  # a damaged chunk: inflate / checksum errors
+                raise CacheError(f"cannot read ember archive {self.path}: frame {frame}, attribute {name!r} is "
+                                 f"damaged ({error})") from error
             if sim_axes and self.attributes[name]["interpretation"] in _ROTATED:
                 array = axes.vectors_from_file(array, self.up_axis)
             out[name] = array
@@ -497,7 +501,11 @@ class EmberArchiveReader:
         if name not in self.attributes:
             raise CacheError(f"ember archive {self.path} has no attribute {name!r}")
         stop = int(self._index["offset"][-1] + self._index["count"][-1]) if len(self._index) else 0
-        return self._file["points"][name][:stop]
+        try:
+            return self._file["points"][name][:stop]
+        except (OSError, RuntimeError, ValueError) as error:
+            raise CacheError(f"cannot read ember archive {self.path}: attribute {name!r} is damaged "
+                             f"({error})") from error
 
     def close(self) -> None:
         if self._file is not None:

@@ -269,6 +269,85 @@ def test_a_full_disk_stops_with_exit_3_and_resume_finishes_identically(scene_pat
     assert 0 < len(written) < 14
     for path in written:
         assert subprocess.run(["vdb_print", str(path)], capture_output=True).returncode == 0, path
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "failed" and "No space left" in manifest["failure"]["reason"]
     resize(64 * 2 ** 20)
     bake(scene_path, out, "--resume")
     assert_same_bake(reference, out)
+    assert "failure" not in json.loads((out / "manifest.json").read_text())
+
+
+@pytest.mark.parametrize("damage", ["truncated", "flipped byte"])
+def test_a_damaged_state_falls_back_to_the_previous_one(scene_path, reference, tmp_path, damage):
+    """state.npz cut short (a full disk, a kill inside a copy) or with one bad byte: --resume takes
+    state.previous.npz (the zip's CRC-32 checks every byte) and the bake still equals an uninterrupted one."""
+    bake(scene_path, tmp_path, "--frames", "1-8")
+    state = tmp_path / ".ember-bake" / "state.npz"
+    data = bytearray(state.read_bytes())
+    if damage == "truncated":
+        data = data[: len(data) // 2]
+    else:
+        data[len(data) // 3] ^= 0xFF
+    state.write_bytes(bytes(data))
+    done = bake(scene_path, tmp_path, "--resume")
+    assert "damaged solver state" in done.stderr and "Traceback" not in done.stderr
+    assert_same_bake(reference, tmp_path)
+
+
+def test_a_failed_bake_says_so_in_the_manifest(scene_path, tmp_path):
+    """Every exit path but a complete one leaves the manifest saying how the bake ended (not ``running``)."""
+    bake(scene_path, tmp_path, "--frames", "1-3")
+    (tmp_path / "vdb" / "f.0004.vdb").mkdir()  # the next frame's volume cannot be renamed into place
+    done = bake(scene_path, tmp_path, "--resume", check=False)
+    assert done.returncode == 3 and "Traceback" not in done.stderr, done.stderr
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["status"] == "failed"
+    assert "f.0004.vdb" in manifest["failure"]["reason"]
+
+
+def _flip_metadata_byte(path: Path) -> None:
+    data = bytearray(path.read_bytes())
+    at = data.index(b"OHDR")  # the root group's object header: every read passes through it
+    data[at + 8] ^= 0xFF
+    path.write_bytes(bytes(data))
+
+
+def test_a_damaged_ember_archive_is_reported_within_seconds(scene_path, reference, tmp_path):
+    """One bad byte of HDF5 metadata: info exits 3 naming the archive, promptly (HDF5's SWMR reader used to
+    retry for good); --resume names it as damaged and bakes its frames again (the bake is deterministic, so
+    nothing is lost), ending equal to an uninterrupted bake."""
+    bake(scene_path, tmp_path, "--frames", "1-4")
+    archive = tmp_path / "e.embers.h5"
+    _flip_metadata_byte(archive)
+    started = time.monotonic()
+    info = subprocess.run([sys.executable, "-m", "ember_bake", "info", str(archive)], capture_output=True,
+                          text=True, timeout=60)
+    assert info.returncode == 3 and str(archive) in info.stderr and "damaged" in info.stderr, info.stderr
+    done = bake(scene_path, tmp_path, "--resume")
+    assert "e.embers.h5" in done.stderr and "damaged" in done.stderr and "baked again" in done.stderr
+    assert time.monotonic() - started < 60
+    assert_same_bake(reference, tmp_path)
+
+
+def test_a_damaged_archive_still_open_for_writing_is_reported_within_seconds(tmp_path, monkeypatch):
+    """An archive a killed writer left marked open (SWMR) with a bad byte: the child-process probe gives up
+    after SWMR_PROBE_SECONDS instead of hanging."""
+    from ember_bake.errors import CacheError
+    from ember_bake.io import points
+
+    writer = textwrap.dedent("""\
+        import os, sys, h5py
+        f = h5py.File(sys.argv[1], "w", libver="latest")
+        f.create_dataset("x", shape=(0,), maxshape=(None,), dtype="f8", chunks=(16,))
+        f.swmr_mode = True
+        f.flush()
+        os.kill(os.getpid(), 9)
+        """)
+    path = tmp_path / "killed.h5"
+    subprocess.run([sys.executable, "-c", writer, str(path)], capture_output=True, timeout=60)
+    _flip_metadata_byte(path)
+    monkeypatch.setattr(points, "SWMR_PROBE_SECONDS", 3.0)
+    started = time.monotonic()
+    with pytest.raises(CacheError, match="damaged"):
+        points.EmberArchiveReader(path)
+    assert time.monotonic() - started < 20
