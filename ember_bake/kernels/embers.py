@@ -40,11 +40,9 @@ from llvmlite import ir
 from numba.core import types
 from numba.extending import intrinsic
 
+from ember_bake.constants import GRAVITY, STEFAN_BOLTZMANN
 from ember_bake.kernels.libm import fma
 from ember_bake.kernels.staggered import sample_trilinear, sample_velocity
-
-GRAVITY = 9.81  # m/s^2, along -y
-STEFAN_BOLTZMANN = 5.670374419e-8  # W/(m^2 K^4)
 
 # Ember status codes (int8). Anything but ALIVE is removed at the next compaction.
 ALIVE = 0

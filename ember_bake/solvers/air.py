@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from ember_bake.constants import AIR_HEAT_CAPACITY, ATMOSPHERE, GAS_CONSTANT_AIR, GRAVITY
 from ember_bake.errors import SceneError, SimulationError
 from ember_bake.kernels import air_ops
 from ember_bake.kernels.advect import ADVECTION_SCHEMES, advect_cells
@@ -41,10 +42,6 @@ BOUNDARY_KINDS = {
 DEFAULT_BOUNDARIES = {"x_min": "open", "x_max": "open", "y_min": "wall", "y_max": "open",
                       "z_min": "open", "z_max": "open"}
 
-GRAVITY = 9.81  # m/s^2, along -y
-AIR_HEAT_CAPACITY = 1005.0  # J/(kg K), c_p of dry air
-GAS_CONSTANT_AIR = 287.05  # J/(kg K)
-ATMOSPHERE = 101325.0  # Pa
 MIN_TEMPERATURE = 1.0  # K: the floor of the temperature clamp
 
 

@@ -8,7 +8,7 @@ The air is any object with the minimal grid interface (the real ``AirSolver``, `
 - ``origin`` (m, 3 values), ``dx`` (m);
 - optionally the density (kg/m^3) and specific heat (J/(kg K)) the air solver's temperature equation uses,
   as ``air_density`` / ``heat_capacity`` (the ``AirSolver`` names) or ``rho_air`` / ``c_p``; absent,
-  :data:`AIR_DENSITY` and :data:`AIR_SPECIFIC_HEAT`.
+  :data:`AIR_DENSITY` and :data:`ember_bake.constants.AIR_HEAT_CAPACITY`.
 
 The coupling writes INTO ``u, v, w`` and ``temperature`` in place (the arrays are read afresh on every call, so a
 solver that swaps buffers between steps is fine, as long as it does not copy them between ``flame.step`` and
@@ -25,17 +25,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from ember_bake.constants import AIR_HEAT_CAPACITY
 from ember_bake.kernels.flame_coupling import relax, relax_and_scatter, scatter_cells
 from ember_bake.kernels.staggered import sample_at, sample_velocity_at
 
 AIR_DENSITY = 1.2  # kg/m^3, when the air object has no rho_air
-AIR_SPECIFIC_HEAT = 1005.0  # J/(kg K), when the air object has no c_p
 
 
 def air_heat_capacity(air, dimension: int) -> tuple[float, float]:
     """(air mass per cell kg, heat capacity per cell J/K) of ``air``'s grid (2D: per metre of depth)."""
     rho = float(getattr(air, "air_density", getattr(air, "rho_air", AIR_DENSITY)))
-    c_p = float(getattr(air, "heat_capacity", getattr(air, "c_p", AIR_SPECIFIC_HEAT)))
+    c_p = float(getattr(air, "heat_capacity", getattr(air, "c_p", AIR_HEAT_CAPACITY)))
     cell = float(air.dx) ** dimension
     return rho * cell, rho * c_p * cell
 

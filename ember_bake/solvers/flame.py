@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ember_bake.constants import GRAVITY
 from ember_bake.errors import SceneError
 from ember_bake.kernels import libm
 from ember_bake.kernels.flame_reaction import react
@@ -39,7 +40,6 @@ from ember_bake.solvers import coupling
 FLAME_STREAM = 0x464C414D  # "FLAM": the flame's random stream
 EMISSION_BLOCK = 0.05  # s of continuous time per emission draw
 SEARCH_REACH = 2  # neighbour cells of half the support radius (kernels/neighbours.py)
-GRAVITY = 9.81  # m/s^2, along -y
 
 SHAPES = ("disk", "box", "cylinder", "sphere")
 PARTICLE_ARRAYS = ("positions", "velocities", "mass", "temperature", "fuel", "age", "ids", "flame", "density")

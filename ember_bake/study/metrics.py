@@ -15,9 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-ATMOSPHERE = 101325.0  # Pa (the air solver's constants: ember_bake/solvers/air.py)
-GAS_CONSTANT_AIR = 287.05  # J/(kg K)
-AIR_HEAT_CAPACITY = 1005.0  # J/(kg K)
+from ember_bake.constants import AIR_HEAT_CAPACITY, ATMOSPHERE, GAS_CONSTANT_AIR
 
 
 # ------------------------------------------------------------------------------------------- distributions

@@ -26,9 +26,10 @@ import math
 
 import numpy as np
 
+from ember_bake.constants import GRAVITY
 from ember_bake.study import metrics
 
-G = 9.81
+G = GRAVITY
 CP_KJ = 1.005  # kJ/(kg K)
 LINE_C_U = 1.66
 LINE_C_T = 2.6
