@@ -34,7 +34,7 @@ import numpy as np
 
 from ember_bake.errors import CacheError
 from ember_bake.io import axes
-from ember_bake.io.atomic import umask
+from ember_bake.io.atomic import LOW_SPACE, describe_error, free_space, umask
 
 SCHEMA = "ember_bake.EmberArchive"
 SCHEMA_VERSION = 1
@@ -286,23 +286,37 @@ class EmberArchiveWriter:
                 array = axes.vectors_to_file(array, self.up_axis)
             arrays[name] = array.astype(spec["dtype"], copy=False)
         count = int(count or 0)
+        # HDF5 reports a full disk midway through a chunk write and can leave its file unclosable (a segfault
+        # at exit): check the room first. The raw bytes bound what the compressed chunks take.
+        needed = sum(array.nbytes for array in arrays.values()) + 4096
+        free = free_space(os.path.dirname(os.path.abspath(self.path)))
+        if free is not None and free < needed + LOW_SPACE:
+            raise CacheError(f"cannot write ember archive {self.path}, frame {frame}: No space left on device "
+                             f"(the frame needs up to {needed} bytes, {free} bytes free on its filesystem; free "
+                             "space and run the bake again with --resume)")
         start, stop = self._rows, self._rows + count
         group = self._file["points"]
-        for name, array in arrays.items():
-            ds = group[name]
-            if ds.shape[0] != stop:
-                ds.resize(stop, axis=0)
-            if count:
-                ds[start:stop] = array
-            ds.flush()
+        try:
+            for name, array in arrays.items():
+                ds = group[name]
+                if ds.shape[0] != stop:
+                    ds.resize(stop, axis=0)
+                if count:
+                    ds[start:stop] = array
+                ds.flush()
+        except (OSError, RuntimeError) as error:
+            raise CacheError(describe_error(self.path, error)) from error
         if self._before_index is not None:
             self._before_index(frame)
         # the index entry goes last: a frame counts once its rows are on disk
         index = self._file["frames"]
-        index.resize((self._count + 1,))
-        index[self._count] = np.array((frame, float(time), start, count), dtype=INDEX_DTYPE)
-        index.flush()
-        self._file.flush()
+        try:
+            index.resize((self._count + 1,))
+            index[self._count] = np.array((frame, float(time), start, count), dtype=INDEX_DTYPE)
+            index.flush()
+            self._file.flush()
+        except (OSError, RuntimeError) as error:
+            raise CacheError(describe_error(self.path, error)) from error
         self._count += 1
         self._rows = stop
         self.last_frame = frame

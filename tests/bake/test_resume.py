@@ -351,3 +351,25 @@ def test_a_damaged_archive_still_open_for_writing_is_reported_within_seconds(tmp
     with pytest.raises(CacheError, match="damaged"):
         points.EmberArchiveReader(path)
     assert time.monotonic() - started < 20
+
+
+def test_a_full_disk_while_the_ember_archive_grows_stops_with_exit_3(small_disk, tmp_path):
+    """Embers are most of the bytes here (the grid is small): the archive's room is checked before each frame
+    (HDF5 fails midway through a chunk and may then crash at exit, exit 139, as it did): exit 3 naming the
+    archive; --resume after freeing space completes every frame."""
+    from ember_bake.io.atomic import LOW_SPACE
+
+    mount, resize = small_disk
+    scene = tmp_path / "many.yaml"
+    scene.write_text(SCENE.replace("birth: {rate: 80}", "birth: {rate: 40000}").replace("resume-test", "many"))
+    resize(LOW_SPACE + 3 * 2 ** 20)
+    out = mount / "bake"
+    done = bake(scene, out, check=False)
+    assert done.returncode == 3, done.stderr
+    assert "ember archive" in done.stderr and "bytes free" in done.stderr and "Traceback" not in done.stderr
+    assert json.loads((out / "manifest.json").read_text())["status"] == "failed"
+    resize(256 * 2 ** 20)
+    bake(scene, out, "--resume")
+    with EmberArchiveReader(out / "e.embers.h5") as archive:
+        assert list(archive.frames) == list(range(1, 15))
+        assert len(archive.read_frame(14)["ids"]) > 5000  # the embers are most of the bytes
