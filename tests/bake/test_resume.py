@@ -373,3 +373,22 @@ def test_a_full_disk_while_the_ember_archive_grows_stops_with_exit_3(small_disk,
     with EmberArchiveReader(out / "e.embers.h5") as archive:
         assert list(archive.frames) == list(range(1, 15))
         assert len(archive.read_frame(14)["ids"]) > 5000  # the embers are most of the bytes
+
+
+def test_a_double_ctrl_c_leaves_the_manifest_interrupted(scene_path, reference, tmp_path):
+    """The second SIGINT stops at once (KeyboardInterrupt inside a frame): exit 130 and the manifest says
+    ``interrupted`` (it used to stay ``running``); --resume then equals an uninterrupted bake."""
+    process = subprocess.Popen(bake_command(scene_path, tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)
+    for line in process.stdout:
+        if json.loads(line).get("event") == "frame":
+            process.send_signal(signal.SIGINT)
+            time.sleep(0.01)
+            process.send_signal(signal.SIGINT)
+            break
+    process.communicate(timeout=120)
+    assert process.returncode == 130
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["status"] == "interrupted"
+    bake(scene_path, tmp_path, "--resume")
+    assert_same_bake(reference, tmp_path)
