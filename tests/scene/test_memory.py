@@ -1,5 +1,6 @@
 """The memory estimate (ember_bake/scene/memory.py): printed by validate, checked by bake before allocating."""
 import json
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -95,8 +96,12 @@ def test_the_estimate_bounds_a_real_bake(tmp_path):
         print(json.dumps({{"peak": summary.peak_memory_bytes, "estimate": estimate(scene).total_bytes,
                           "cells": scene.grid.cell_count}}))
         """)
-    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr
+    # The first bake in a fresh clone compiles every kernel: LLVM's transient memory (measured 1.14 GB peak
+    # against 355 MB with the cache warm) is not the bake's. Warm the cache in one process, measure in another.
+    for _ in range(2):
+        shutil.rmtree(tmp_path / "bake", ignore_errors=True)
+        done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout.strip().splitlines()[-1])
     assert result["cells"] > 300_000
     assert result["peak"] < result["estimate"], result
