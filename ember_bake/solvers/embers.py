@@ -2,7 +2,7 @@
 
 Embers are stored structure-of-arrays in slots ``0:count`` of growable arrays. A dead ember keeps its slot
 (status != ALIVE, skipped by the kernel) until the next compaction, which also sorts the live ones by bricks
-of grid cells (``kernels.embers.sort_keys``) so that the air samples of neighbouring embers share cache lines
+of grid cells (``kernels.ember_sort.sort_keys``) so that the air samples of neighbouring embers share cache lines
 (docs/facts.md: 3-4x faster).
 Every ember evolves independently of the others, so order and compaction never change a result, and a
 resumed bake is bit-for-bit the uninterrupted one.

@@ -24,7 +24,7 @@ from types import SimpleNamespace
 import numba as nb
 import numpy as np
 
-from ember_bake.kernels.embers import GRAVITY
+from ember_bake.constants import GRAVITY
 from ember_bake.kernels.staggered import U_FACE, V_FACE, W_FACE, cell_centres, sample_velocity
 
 FRAME = 1.0 / 24.0  # s

@@ -5,7 +5,7 @@ import numba as nb
 import numpy as np
 import pytest
 
-from ember_bake.kernels import ember_color
+from ember_bake.kernels import ember_color, libm
 from ember_bake.kernels import embers as K
 
 
@@ -334,11 +334,11 @@ def test_paper_kernel_vector_and_scalar_code_agree_bitwise(scheme):
 @nb.njit
 def _fused(a, b, c, out):
     for i in range(a.shape[0]):
-        out[i] = K.fma(a[i], b[i], c[i])
+        out[i] = libm.fma(a[i], b[i], c[i])
 
 
 def test_fma_rounds_once():
-    """K.fma is a*b+c rounded once: against exact rational arithmetic, and unlike the two-rounding a*b+c."""
+    """libm.fma is a*b+c rounded once: against exact rational arithmetic, and unlike the two-rounding a*b+c."""
     from fractions import Fraction
 
     rng = np.random.default_rng(9)
