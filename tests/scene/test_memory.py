@@ -79,12 +79,13 @@ def test_a_3d_resolution_4096_exits_2_before_allocating(tmp_path):
     assert not out.exists()
 
 
-def test_the_estimate_bounds_a_real_bake(tmp_path):
-    """The per-cell constant is an upper bound: a 3D bake's peak resident memory stays below the estimate."""
+def _peak_of_a_3d_bake(tmp_path, resolution):
     scene_text = SMALL.replace("dimension: 2", "dimension: 3").replace("[1.0, 1.5]", "[1.0, 1.5, 1.0]").replace(
-        "resolution: 16", "resolution: 96").replace("center: [0.0, 0.05]", "center: [0.0, 0.05, 0.0]").replace(
-        "size: [0.3, 0.1]", "size: [0.3, 0.1, 0.3]").replace("frame_end: 24", "frame_end: 2")
-    path = write(tmp_path, scene_text)
+        "resolution: 16", f"resolution: {resolution}").replace("center: [0.0, 0.05]", "center: [0.0, 0.05, 0.0]"
+        ).replace("size: [0.3, 0.1]", "size: [0.3, 0.1, 0.3]").replace("frame_end: 24", "frame_end: 2")
+    directory = tmp_path / f"r{resolution}"
+    directory.mkdir()
+    path = write(directory, scene_text)
     probe = textwrap.dedent(f"""\
         import json, sys
         sys.path.insert(0, {str(REPO)!r})
@@ -92,19 +93,28 @@ def test_the_estimate_bounds_a_real_bake(tmp_path):
         from ember_bake.scene import load_scene
         from ember_bake.scene.memory import estimate
         scene = load_scene({str(path)!r}, quality="preview")
-        summary = Baker(scene, out_dir={str(tmp_path / "bake")!r}).run()
+        summary = Baker(scene, out_dir={str(directory / "bake")!r}).run()
         print(json.dumps({{"peak": summary.peak_memory_bytes, "estimate": estimate(scene).total_bytes,
                           "cells": scene.grid.cell_count}}))
         """)
-    # The first bake in a fresh clone compiles every kernel: LLVM's transient memory (measured 1.14 GB peak
-    # against 355 MB with the cache warm) is not the bake's. Warm the cache in one process, measure in another.
+    # The first bake of a fresh clone compiles its kernels (LLVM's transient memory is not the bake's): warm
+    # the cache in one process, measure in a second.
     for _ in range(2):
-        shutil.rmtree(tmp_path / "bake", ignore_errors=True)
+        shutil.rmtree(directory / "bake", ignore_errors=True)
         done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=600)
         assert done.returncode == 0, done.stderr
-    result = json.loads(done.stdout.strip().splitlines()[-1])
-    assert result["cells"] > 300_000
-    assert result["peak"] < result["estimate"], result
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_the_estimate_bounds_a_real_bake(tmp_path):
+    """The per-cell constant is an upper bound: from a 32^3-class bake to a 96^3-class one (27x the cells) the
+    peak resident memory grows by less than the estimate does. (The fixed part - libraries, numba's loaded
+    code - varies with what the process has loaded: 0.3-1.1 GB measured; it is not what the check is for.)"""
+    small = _peak_of_a_3d_bake(tmp_path, 32)
+    large = _peak_of_a_3d_bake(tmp_path, 96)
+    assert large["cells"] > 300_000 and large["cells"] > 20 * small["cells"]
+    growth = large["peak"] - small["peak"]
+    assert 0 < growth < large["estimate"] - small["estimate"], (small, large)
 
 
 def test_bake_checks_before_touching_the_directory(tmp_path, monkeypatch):
