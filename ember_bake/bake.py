@@ -15,7 +15,6 @@ import json
 import logging
 import math
 import os
-import resource
 import shutil
 import signal
 import time as wallclock
@@ -43,6 +42,7 @@ from ember_bake.io.manifest import (
 )
 from ember_bake.io.paths import confined
 from ember_bake.kernels.threads import threads_for
+from ember_bake.scene.memory import peak_resident_bytes
 
 log = logging.getLogger("ember_bake.bake")
 
@@ -581,7 +581,7 @@ class Baker:
             log.info("%s: frames through %d are already baked; nothing to do", self.out_dir, resume_frame)
             summary = BakeSummary(frames=[], wall_s=wallclock.perf_counter() - started, out_dir=self.out_dir,
                                   cache_bytes=directory_bytes(self.out_dir), resumed_from=resume_frame,
-                                  peak_memory_bytes=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+                                  peak_memory_bytes=peak_resident_bytes())
             if self.reporter:
                 self.reporter.finish(summary)
             return summary
@@ -614,7 +614,7 @@ class Baker:
         self._write_manifest()
         summary = BakeSummary(frames=records, wall_s=wallclock.perf_counter() - started, out_dir=self.out_dir,
                               cache_bytes=directory_bytes(self.out_dir), resumed_from=resume_frame,
-                              peak_memory_bytes=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+                              peak_memory_bytes=peak_resident_bytes())
         if self.reporter:
             self.reporter.finish(summary)
         return summary

@@ -123,10 +123,21 @@ def available_bytes() -> tuple[int | None, str]:
     return min(found)
 
 
-def _resident_bytes() -> int:
-    """Peak resident memory of this process so far (Linux reports kilobytes)."""
+def peak_resident_bytes() -> int:
+    """Peak resident memory of this process so far (bytes): ``VmHWM`` of ``/proc/self/status``, the high-water
+    mark of this program's own memory, where Linux has it; else ``getrusage``'s ``ru_maxrss``. The latter is
+    not this program's alone on Linux: exec keeps the high-water mark of the forked parent's copy, so a bake
+    started by a 1 GB process (pytest, a farm worker) reports 1 GB whatever it used (measured: 1.15 GB for a
+    14 000-cell bake under the test suite)."""
     import resource
 
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
     return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024
 
 
@@ -139,7 +150,7 @@ def check_fits(scene, last_frame: int | None = None, *, available: int | None = 
         if available is None:
             return
     needed = estimate(scene, last_frame)
-    if needed.total_bytes - min(BASE_BYTES, _resident_bytes()) <= available:  # what this process holds already
+    if needed.total_bytes - min(BASE_BYTES, peak_resident_bytes()) <= available:  # what this process holds already
         return
     hints = []
     room = available - BASE_BYTES - needed.ember_bytes - needed.flame_bytes

@@ -2,8 +2,9 @@
 sibling bake), then measured from its caches against the reference bake.
 
 Cost per bake: ``wall_s`` is the Baker's own wall time (frame loop and writes; imports and numba's cache
-loading excluded), ``peak_memory_bytes`` the child's peak resident set (``os.wait4``'s ``ru_maxrss``; it
-includes the interpreter, numba and h5py, about 150-200 MB, the same for every bake), ``cache_bytes`` the
+loading excluded), ``peak_memory_bytes`` the child's peak resident set (its own ``VmHWM``, falling back to
+``os.wait4``'s ``ru_maxrss``; it includes the interpreter, numba and h5py, about 150-200 MB, the same for
+every bake), ``cache_bytes`` the
 bake directory's size. A bake directory already holding a complete bake of the same scene hash and frames
 is reused (``--rebake`` bakes again), so a study can be extended without baking its settings twice.
 """
@@ -96,7 +97,9 @@ def bake_setting(setting: Setting, scene_path, out_dir: Path, frames, *, threads
         raise SimulationError(f"study setting {setting.name} ({setting.label}) failed with exit status "
                               f"{process.returncode}: {stderr_text.strip()[-2000:]}")
     result = json.loads((directory / RESULT_NAME).read_text(encoding="utf-8"))
-    result["peak_memory_bytes"] = int(usage.ru_maxrss) * 1024
+    # The child's own high-water mark (VmHWM, scene.memory.peak_resident_bytes): wait4's ru_maxrss also holds
+    # this process's, which the child's forked copy had at exec.
+    result["peak_memory_bytes"] = int(result.get("peak_memory_self_bytes") or int(usage.ru_maxrss) * 1024)
     result["child_wall_s"] = elapsed
     result["child_cpu_s"] = float(usage.ru_utime + usage.ru_stime)
     (directory / RESULT_NAME).write_text(json.dumps(result, indent=1), encoding="utf-8")

@@ -108,13 +108,14 @@ def _peak_of_a_3d_bake(tmp_path, resolution):
 
 def test_the_estimate_bounds_a_real_bake(tmp_path):
     """The per-cell constant is an upper bound: from a 32^3-class bake to a 96^3-class one (27x the cells) the
-    peak resident memory grows by less than the estimate does. (The fixed part - libraries, numba's loaded
-    code - varies with what the process has loaded: 0.3-1.1 GB measured; it is not what the check is for.)"""
+    bake's own peak resident memory (VmHWM: ru_maxrss would include pytest's, inherited across exec) grows by
+    less than the estimate does, and the large bake stays under its estimate."""
     small = _peak_of_a_3d_bake(tmp_path, 32)
     large = _peak_of_a_3d_bake(tmp_path, 96)
     assert large["cells"] > 300_000 and large["cells"] > 20 * small["cells"]
     growth = large["peak"] - small["peak"]
     assert 0 < growth < large["estimate"] - small["estimate"], (small, large)
+    assert large["peak"] < large["estimate"], large
 
 
 def test_bake_checks_before_touching_the_directory(tmp_path, monkeypatch):
