@@ -291,6 +291,7 @@ class AirSolver:
         self.step_count = 0
         self._reset_stats()
         self._warned = set()
+        self._offered_dt = None  # s: what max_dt() last said, which the next step() is checked against
         self._enforce_all(count=False)
 
     # ------------------------------------------------------------------------------------------ set-up
@@ -467,7 +468,10 @@ class AirSolver:
         dt = float(dt)
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"AirSolver.step: dt must be a positive finite time in s, got {dt!r}")
-        limit = self.max_dt()
+        # the limit the stepper was given: a flame coupled into the air between max_dt() and step() speeds the
+        # faces up within the same step, which is its part of this step, not a broken limit
+        limit = self._offered_dt if self._offered_dt is not None else self.max_dt()
+        self._offered_dt = None
         if dt > limit * (1.0 + 1e-9):
             self._acc["cfl_exceeded"] += 1
             self._warn_once("cfl", f"air step dt = {dt:.3g} s exceeds the CFL limit {limit:.3g} s "
@@ -760,10 +764,13 @@ class AirSolver:
                       / self.air_density)
         distance = self.cfl * self.dx
         if not math.isfinite(speed) or not math.isfinite(accel):
-            return 0.0
-        if accel <= 0.0:
-            return distance / speed if speed > 0.0 else math.inf
-        return (-speed + math.sqrt(speed * speed + 2.0 * accel * distance)) / accel
+            limit = 0.0
+        elif accel <= 0.0:
+            limit = distance / speed if speed > 0.0 else math.inf
+        else:
+            limit = (-speed + math.sqrt(speed * speed + 2.0 * accel * distance)) / accel
+        self._offered_dt = limit
+        return limit
 
     # ------------------------------------------------------------------------------------------- state
 
@@ -814,6 +821,8 @@ class AirSolver:
     def load_state(self, state) -> None:
         """Restore a :meth:`state` (from the same scene)."""
         from ember_bake.errors import CacheError
+
+        self._offered_dt = None  # said of the state before
 
         names = ["u", "v", "w", "temperature"] + (["smoke"] if self.smoke is not None else [])
         arrays = {name: getattr(self, name) for name in names}

@@ -314,6 +314,21 @@ def test_inflow_sets_the_wind_through_an_open_box():
     np.testing.assert_allclose(a.v, 0.0, atol=1e-6)
 
 
+def test_the_cfl_check_holds_the_caller_to_the_limit_it_was_given():
+    """The baker asks max_dt(), then the flame pushes the faces (coupling) before air.step(dt): that is part of
+    the step, not a caller exceeding the limit. A step with no max_dt() since the last one is checked anew."""
+    a = AirSolver(cells=(24, 12, 1), dx=0.1, origin=(0, 0, -0.05), wind=(3.0, 0.0, 0.0), buoyancy=0.0,
+                  boundaries={"x_min": "inflow", "x_max": "open", "y_min": "slip", "y_max": "slip"})
+    a.step(a.max_dt())
+    limit = a.max_dt()
+    a.u[5:8, 4:6, 0] += 3.0  # a flame's impulse after the limit was given: the faces now move at 6 m/s
+    a.step(limit)
+    assert a.stats()["cfl_exceeded"] == 0
+    a.u[5:8, 4:6, 0] += 3.0
+    a.step(limit)  # no max_dt() asked since the last step: checked against the faces as they are
+    assert a.stats()["cfl_exceeded"] == 1
+
+
 def test_inflow_into_a_closed_box_is_refused():
     with pytest.raises(SceneError, match="open"):
         AirSolver(cells=(8, 8, 1), dx=0.1, wind=(1.0, 0.0, 0.0),
