@@ -4,10 +4,14 @@ Blender's default view transform (Filmic), portrait and landscape. What the pict
 campfire with sparks looks like (issue 16):
 
 - a flame whose core reads orange-yellow (its brightest pixels are neither pure red nor white), at the
-  bottom of the frame, over the pile;
+  bottom of the frame, over the pile; judged on the picture without its sparks (a 5x5 median filter takes the
+  sparks' few-pixel streaks out), so orange sparks over a red glow do not pass for a flame;
+- a flame as tall as a campfire's: the height where the spark-free picture falls to half the flame's
+  brightness lies within McCaffrey's flame zone (above his continuous flame's top 0.08 Q^(2/5) and below his
+  intermittent flame's top 0.2 Q^(2/5), Q in kW);
 - dark air above the flame: the hot plume is clear gas and does not glow as a block;
 - tens of sparks: separate small bright spots above the flame;
-- no mirror symmetry: a turbulent fire and its sparks differ left and right;
+- no mirror symmetry: a turbulent flame differs left and right (sparks aside);
 - in both aspect ratios the camera frames the fire: the pile at the bottom, centred, fully in the picture.
 
 The portrait render is kept at build/test-output/blender/campfire3d_look.png (`make docs-render` copies it to
@@ -22,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image, ImageFilter
 from test_blender_addon import _blender  # (tests/dcc is on sys.path: pytest prepends it)
 
 from ember_bake.dcc import images
@@ -33,6 +38,7 @@ KEEP = REPO / "build" / "test-output" / "blender"
 FRAMES = "1001-1006"  # after the scene's pre-roll: the fire is established from the first frame
 PILE_RADIUS = 0.25  # m, configs/campfire3d.yaml's source
 FLAME_HEIGHT = 0.61  # m, Heskestad's mean flame height for its 50 kW over 0.5 m
+HEAT_RELEASE_KW = 50.0  # its source's heat release rate
 
 
 @pytest.fixture(scope="module")
@@ -72,6 +78,10 @@ class Picture:
         self.scale = camera["ortho_scale"] / self.width  # m per pixel
         self.centre = camera["location"][0], camera["location"][2]
         self.brightness = rgb.sum(axis=2)
+        # the picture without its sparks: they are streaks a few pixels wide, the flame is tens of pixels
+        spark_free = Image.fromarray(np.round(rgb * 255).astype(np.uint8)).filter(ImageFilter.MedianFilter(5))
+        self.flame_rgb = np.asarray(spark_free).astype(float) / 255.0
+        self.flame_brightness = self.flame_rgb.sum(axis=2)
 
     def pixel(self, x, z):
         return (int(round(self.width / 2 + (x - self.centre[0]) / self.scale)),
@@ -97,7 +107,7 @@ def landscape(campfire, tmp_path_factory):
 
 
 def test_the_flame_core_is_orange_yellow(portrait):
-    rgb, brightness = portrait.rgb, portrait.brightness
+    rgb, brightness = portrait.flame_rgb, portrait.flame_brightness
     core = brightness >= np.quantile(brightness, 0.995)
     r, g, b = (rgb[..., c][core].mean() for c in range(3))
     assert r > 0.9, f"the brightest pixels are dim (R = {r:.2f}): no flame"
@@ -109,6 +119,18 @@ def test_the_flame_core_is_orange_yellow(portrait):
     x_px, z_px = portrait.pixel(0.0, 0.0)
     assert np.median(np.abs(columns - x_px)) * portrait.scale < 2 * PILE_RADIUS
     assert np.median(z_px - rows) * portrait.scale < 2 * FLAME_HEIGHT
+
+
+def test_the_flame_is_as_tall_as_a_campfires(portrait):
+    profile = portrait.flame_brightness.max(axis=1)  # the brightest spark-free pixel of each row
+    _, ground = portrait.pixel(0.0, 0.0)
+    rows = np.arange(portrait.height)
+    half = np.nonzero((profile >= 0.5 * profile.max()) & (rows <= ground))[0].min()  # the highest such row
+    height = (ground - half) * portrait.scale
+    continuous_top, intermittent_top = 0.08 * HEAT_RELEASE_KW ** 0.4, 0.2 * HEAT_RELEASE_KW ** 0.4
+    assert continuous_top <= height <= intermittent_top, (
+        f"the flame's half-brightness height is {height:.2f} m; McCaffrey's flame zone for "
+        f"{HEAT_RELEASE_KW:g} kW is {continuous_top:.2f}-{intermittent_top:.2f} m")
 
 
 def test_the_hot_air_above_the_flame_does_not_glow(portrait):
@@ -144,7 +166,7 @@ def test_tens_of_sparks_fly_above_the_flame(portrait):
 def test_the_fire_is_not_mirror_symmetric(portrait):
     x_px, _ = portrait.pixel(0.0, 0.0)
     half = min(x_px, portrait.width - 1 - x_px)
-    window = portrait.brightness[:, x_px - half:x_px + half + 1]
+    window = portrait.flame_brightness[:, x_px - half:x_px + half + 1]  # the flame's, not only the sparks
     asymmetry = np.abs(window - window[:, ::-1]).mean() / max(window.mean(), 1e-9)
     assert asymmetry > 0.1, f"left and right differ by {asymmetry:.3f} of the mean: a mirror-symmetric fire"
 

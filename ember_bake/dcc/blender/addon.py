@@ -35,6 +35,7 @@ FRAME_FLAME_HEIGHTS = 3.5  # ... and this many mean flame heights
 # photograph shows
 EMBER_BRIGHTNESS = 40.0
 FLAME_GAIN = 3.0  # a flame's core, in units of the display's white (see _volume_material)
+FLAME_SOOT_SHARE = 0.1  # flame grid value from which a cell glows at the soot's temperature (_volume_material)
 _archives = {}
 
 
@@ -208,15 +209,17 @@ def _volume_material(bake, brightness, air_glow=0.0, flame_temperature=1400.0):
     """The fire's Principled Volume (docs/dcc.md, "The fire's look").
 
     Visible light from a fire comes from soot in the flame; hot clear air (CO2, H2O, N2 a few hundred K above
-    ambient) emits almost nothing a camera sees. The flame grid f (0..1) says where the soot glows. A grid cell
+    ambient) emits almost nothing a camera sees. The flame grid f (0..1) says where the soot glows; with the SPH
+    flame it is the burning gas's share of the cell times its reaction rate, 0.1-0.9 in the flame. A grid cell
     holds the mean of a flame and the air it mixes with, so its temperature is well below the soot's
-    (1100-1400 K in wood and pool fires): the colour is the blackbody of
-    ``T_colour = T_eff + f max(flame_temperature - T_eff, 0)``, ``T_eff = max(T^4 - T_ambient^4, 0)^(1/4)`` (the
-    radiation above the surroundings'), and the strength per metre is
-    ``brightness / depth (FLAME_GAIN f (T_colour / flame_temperature)^4 + air_glow (T_eff / 1000 K)^4)``.
-    The core (f near 1) reads orange-yellow at 1400 K, the flame's edges (f small, T_eff 600-900 K) red; the
-    plume above the flame (f = 0) stays dark unless ``air_glow`` > 0. A bake without a ``flame`` grid uses the
-    temperature's share of the hottest source's rise, ``clip((T - T_a)/(T_source - T_a))^4``, for f.
+    (1100-1400 K in wood and pool fires), while any soot there glows at the soot's temperature: the colour is the
+    blackbody of ``T_colour = T_eff + s max(flame_temperature - T_eff, 0)``, ``s = min(1, f / FLAME_SOOT_SHARE)``,
+    ``T_eff = max(T^4 - T_ambient^4, 0)^(1/4)`` (the radiation above the surroundings'), and the strength per
+    metre is ``brightness / depth (FLAME_GAIN f (T_colour / flame_temperature)^4 + air_glow (T_eff / 1000 K)^4)``:
+    how much glows is f, its colour the soot's. The flame (f >= 0.1) reads orange-yellow at 1400 K, its
+    fringes (f small, T_eff 500-900 K) red; the plume above the flame (f = 0) stays dark unless ``air_glow`` > 0.
+    A bake without a ``flame`` grid uses the temperature's share of the hottest source's rise,
+    ``clip((T - T_a)/(T_source - T_a))^4``, for f.
     """
     material = bpy.data.materials.new("EmberBake Fire")
     material.use_nodes = True
@@ -244,8 +247,11 @@ def _volume_material(bake, brightness, air_glow=0.0, flame_temperature=1400.0):
                       source_rise)
         share.use_clamp = True
         flame_signal = _math(nodes, links, "POWER", share, 4.0, label="flame from T")
-    # the colour: soot at the flame temperature where the flame is (f = 1), the gas's own T_eff where it is not
-    colour = _math(nodes, links, "ADD", t_eff, _math(nodes, links, "MULTIPLY", flame_signal, _math(
+    # the colour: soot at the flame temperature where the flame is (f >= FLAME_SOOT_SHARE), the gas's own T_eff
+    # where it is not
+    soot_share = _math(nodes, links, "DIVIDE", flame_signal, FLAME_SOOT_SHARE, label="soot share")
+    soot_share.use_clamp = True
+    colour = _math(nodes, links, "ADD", t_eff, _math(nodes, links, "MULTIPLY", soot_share, _math(
         nodes, links, "MAXIMUM", _math(nodes, links, "SUBTRACT", float(flame_temperature), t_eff), 0.0)),
         label="colour temperature (K)")
     blackbody = nodes.new("ShaderNodeBlackbody")
