@@ -28,7 +28,7 @@ flame:
       center: [0.0, 0.0, 0.0]
       radius: 0.25
       height: 0.2
-      heat_release_rate: 100 kW
+      heat_release_rate: 100 kW   # 70 kW of it heats the air: flame.radiative_fraction 0.3 (the default) radiates
       temperature: 1200
       flicker: 0.5           # where the bed burns moves about (kernels/source_flicker.py): no mirror-symmetric plume
 embers:

@@ -142,6 +142,9 @@ class AirSolver:
     sources
         Items with ``shape``, ``center``, ``size``/``radius``/``height``, ``heat_release_rate`` (W; W/m in
         2D), ``temperature`` (cap, K): prescribed heat sources.
+    radiative_fraction
+        chi_r: the share of the sources' heat release rate radiated away (counted as ``heat_radiated_J``); the
+        air receives (1 - chi_r) Q, the convective heat release rate fire plumes are correlated with.
     max_speed, max_temperature
         Clamps (m/s, K) that keep extreme scenes finite; clamping is counted in :meth:`stats` and logged.
     air_density, heat_capacity
@@ -166,7 +169,7 @@ class AirSolver:
                  heat_capacity=AIR_HEAT_CAPACITY, heat_reference_temperature=None, flame_temperature=None,
                  multigrid_smoothing=None, second_order_pressure=True, density_model="boussinesq", seed=0,
                  turbulence_model="constant", turbulence_coefficient=None, turbulent_prandtl=turbulence.PRANDTL,
-                 turbulent_schmidt=turbulence.SCHMIDT):
+                 turbulent_schmidt=turbulence.SCHMIDT, radiative_fraction=0.0):
         try:
             cells = tuple(int(c) for c in cells)
         except (TypeError, ValueError):
@@ -257,6 +260,10 @@ class AirSolver:
                                         height=float(_get(item, "height", 0.0) or 0.0),
                                         cells=cells, origin=self.origin, dx=self.dx)
             self.solid[coverage >= 0.5] = 1
+        # the share of a source's heat release radiated away: it leaves the domain and never heats the air
+        self.radiative_fraction = float(radiative_fraction)
+        if not 0.0 <= self.radiative_fraction < 1.0:
+            raise SceneError(f"flame.radiative_fraction must be in [0, 1), got {radiative_fraction!r}")
         self.sources = []
         for index, item in enumerate(sources):
             self.sources.append(self._compile_source(index, item))
@@ -387,7 +394,8 @@ class AirSolver:
         if not (cap > 0.0 and math.isfinite(cap)):
             raise SceneError(f"flame.sources[{index}].temperature must be a positive K, got {cap!r}")
         compiled = {"index": cell_index, "fraction": flat[cell_index] / total, "coverage": flat[cell_index],
-                    "power": power, "temperature": cap, "cells": float(total),
+                    "power": (1.0 - self.radiative_fraction) * power, "heat_release_rate": power,
+                    "temperature": cap, "cells": float(total),
                     "flicker": float(_get(item, "flicker", 0.0) or 0.0)}
         if compiled["flicker"] > 0.0:
             diameter = source_diameter(shape=shape, size=_vec3(_get(item, "size", (0, 0, 0)), "size"),
@@ -436,6 +444,7 @@ class AirSolver:
             obstacles=tuple(air.obstacles), sources=sources, max_speed=air.max_speed,
             max_temperature=air.max_temperature, density_model=air.density_model,
             flame_temperature=getattr(flame, "visible_temperature", None) if sources else None,
+            radiative_fraction=flame.radiative_fraction if sources else 0.0,
             seed=getattr(scene, "seed", 0), turbulence_model=air.turbulence.model,
             turbulence_coefficient=air.turbulence.coefficient, turbulent_prandtl=air.turbulence.prandtl,
             turbulent_schmidt=air.turbulence.schmidt)
@@ -530,7 +539,8 @@ class AirSolver:
             before = _view(s[4], self.cells)
             before[...] = self.temperature
         for source in self.sources:
-            energy = source["power"] * dt
+            energy = source["power"] * dt  # J: the convective part heats the air
+            self._acc["heat_radiated_J"] += (source["heat_release_rate"] - source["power"]) * dt
             shares = source["fraction"]
             if source["flicker"] > 0.0:  # where the bed burns moves about; the total stays Q (source_flicker)
                 shares = flicker_fractions(index=source["index"], fraction=source["fraction"],
@@ -547,7 +557,7 @@ class AirSolver:
             self._acc["heat_capped_J"] += capped
             if self.smoke is not None and self.smoke_yield > 0.0:
                 air_ops.add_sparse(field=self.smoke, index=source["index"], fraction=shares,
-                                   amount=self.smoke_yield * energy / self.cell_volume)
+                                   amount=self.smoke_yield * source["heat_release_rate"] * dt / self.cell_volume)
         # 3. cooling, thermal diffusion, the temperature clamp
         if self.cooling_rate > 0.0:
             air_ops.relax_toward(field=self.temperature, target=self.ambient_temperature,
@@ -777,7 +787,7 @@ class AirSolver:
     _STAT_KEYS = ("steps", "pressure_iterations", "pressure_iterations_total", "pressure_iterations_max",
                   "pressure_residual", "pressure_unconverged", "divergence", "divergence_before",
                   "advection_clamped", "speed_clamped", "temperature_clamped", "heat_added_J", "heat_capped_J",
-                  "cfl_exceeded", "diffusion_iterations", "divergence_target_max")
+                  "heat_radiated_J", "cfl_exceeded", "diffusion_iterations", "divergence_target_max")
 
     def _reset_stats(self):
         self._acc = {key: 0 if key in ("steps", "pressure_iterations", "pressure_iterations_total",

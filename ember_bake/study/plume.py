@@ -140,9 +140,9 @@ def validate_plume(scene_path, out_dir, *, quality: str = "production", seconds:
     records = [{"frame": r.frame, "time": r.time, "stats": r.stats} for r in summary.frames]
     source = scene.flame.sources[0]
     q_nominal = float(source.heat_release_rate) / 1e3  # kW (2D: kW/m)
-    # what the air should receive: all of Q for prescribed sources; (1 - chi_r) Q from the SPH flame, whose
-    # radiated fraction leaves the scene (docs/flame.md)
-    radiated = float(scene.flame.radiative_fraction) if scene.flame.model == "sph" else 0.0
+    # what the air should receive: (1 - chi_r) Q, the radiated fraction leaving the scene (docs/flame.md; both
+    # flame models)
+    radiated = float(scene.flame.radiative_fraction)
     q_convective = q_nominal * (1.0 - radiated)
     if heights is None:
         heights = [1.0, 1.5, 2.0, 2.5]

@@ -19,7 +19,7 @@ PRESCRIBED = textwrap.dedent("""\
     domain: {size: [1.0, 1.5], resolution: 24}
     air: {model: grid}
     flame:
-      sources: [{shape: box, center: [0.0, 0.05], size: [0.3, 0.1], heat_release_rate: 60 kW}]
+      sources: [{shape: box, center: [0.0, 0.05], size: [0.3, 0.1], heat_release_rate: 85.7 kW}]  # 60 kW convective
     embers: {model: none}
     """)
 SPH = textwrap.dedent("""\

@@ -17,10 +17,12 @@ def bake(out: Path, scene: str, frames: str, *extra: str) -> Path:
     # No pre-roll: these tests look at a young fire (the render's "black far above a 0.5 s old fire"), and the
     # configs' 2-2.5 s would be most of their bake time. The prescribed flame (`flame: none`) is lit from the
     # first step, where the shipped SPH flame takes ~1 s to build up: these tests check the importers, the
-    # material and the render's mechanics; test_campfire_look.py renders the campfire as shipped.
+    # material and the render's mechanics; test_campfire_look.py renders the campfire as shipped. All of the
+    # nominal Q heats the air (no radiative fraction), as in the bakes these tests' pictures were checked on.
     command = [sys.executable, "-m", "ember_bake", "bake", str(REPO / "configs" / scene), "--out", str(out),
                "--overwrite", "--quality", "preview", "--frames", frames, "--progress", "none", "--threads", "2",
-               "--set", "scene.preroll=0", "--set", "flame.model=none", *extra]
+               "--set", "scene.preroll=0", "--set", "flame.model=none", "--set", "flame.radiative_fraction=0",
+               *extra]
     done = subprocess.run(command, capture_output=True, text=True, timeout=600, env=env)
     assert done.returncode == 0, done.stderr
     return out

@@ -1,5 +1,6 @@
 """The air solver against analytic and reference solutions, conservation of heat, boundaries, resume."""
 import logging
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -250,6 +251,38 @@ def test_heat_source_releases_exactly_q_dt(dimension):
     np.testing.assert_allclose(a.temperature.max() - 300.0, q * dt / (rho_cp * volume), rtol=1e-9)
 
 
+@pytest.mark.parametrize("density_model", ["boussinesq", "low_mach"])
+def test_a_source_radiates_its_radiative_fraction_and_heats_with_the_rest(density_model):
+    """flame: none with chi_r = 0.3 (issue 16 part 3): the air receives (1 - chi_r) Q dt, chi_r Q dt is booked as
+    radiated, and the smoke still comes from the whole Q (a soot yield is per fuel burnt)."""
+    box = {"shape": "box", "center": (0.0, 0.3, 0.0), "size": (0.4, 0.2, 0.4), "heat_release_rate": 50e3,
+           "temperature": 5000.0}
+    made = {}
+    for chi in (0.0, 0.3):
+        a = AirSolver(cells=(16, 16, 16), dx=0.1, origin=(-0.8, 0.0, -0.8), sources=[box], max_temperature=5000.0,
+                      smoke=True, density_model=density_model, radiative_fraction=chi)
+        a.step(0.01)
+        made[chi] = a
+    stats = made[0.3].stats()
+    assert stats["heat_added_J"] == pytest.approx(0.7 * 50e3 * 0.01, rel=1e-12)
+    assert stats["heat_radiated_J"] == pytest.approx(0.3 * 50e3 * 0.01, rel=1e-12)
+    assert made[0.0].stats()["heat_radiated_J"] == 0.0
+    if density_model == "boussinesq":  # (low Mach: the expansion the heat drives moves the smoke already)
+        np.testing.assert_allclose(made[0.3].smoke, made[0.0].smoke, rtol=0, atol=1e-18)
+    with pytest.raises(SceneError, match="radiative_fraction"):
+        AirSolver(cells=(4, 4, 1), dx=0.1, radiative_fraction=1.0)
+
+
+def test_from_scene_passes_the_flames_radiative_fraction_to_prescribed_sources():
+    from ember_bake.scene.load import load_scene
+
+    config = Path(__file__).resolve().parents[2] / "configs" / "campfire3d.yaml"
+    scene = load_scene(config, overrides=["flame.model=none", "flame.radiative_fraction=0.25"],
+                       quality="preview")
+    assert AirSolver.from_scene(scene).radiative_fraction == 0.25
+    assert AirSolver.from_scene(load_scene(config, quality="preview")).radiative_fraction == 0.0
+
+
 def test_source_cap_limits_temperature_and_reports_the_rest():
     a = _air_2d(16, buoyancy=1.0, sources=[{"shape": "box", "center": (0.5, 0.2, 0.0), "size": (0.25, 0.125, 0.1),
                                             "heat_release_rate": 1e6, "temperature": 900.0}])
@@ -479,7 +512,8 @@ def _scene(raw_air, dimension=2, flame_sources=()):
                                 resolution=20, origin=None, dimension=dimension)
     return SimpleNamespace(air=air, grid=grid, dimension=dimension,
                            domain=SimpleNamespace(ambient_temperature=295.0),
-                           flame=SimpleNamespace(model="none", sources=tuple(flame_sources)))
+                           flame=SimpleNamespace(model="none", sources=tuple(flame_sources),
+                                                 radiative_fraction=0.0))
 
 
 def test_air_section_defaults_and_errors():

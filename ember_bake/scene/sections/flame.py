@@ -60,6 +60,10 @@ FLAME = Section(
             "none": "prescribed heat sources on the air grid (cheap)",
             "sph": "SPH burning-gas particles two-way coupled with the air (Mabuchi et al. 2011)"},
             doc="Flame model."),
+        Key("radiative_fraction", float, 0.3, min=0.0, max=0.95,
+            doc="Fraction chi_r of the heat release radiated away, which never heats the gas (0.3: sooty wood and "
+                "pool fires; FDS's default is 0.35). `model: sph`: of the reaction heat; `model: none`: of the "
+                "sources' heat_release_rate, so the air receives (1 - chi_r) Q, the convective heat release rate."),
         Key("visible_temperature", float, None, unit="K", min=0.0, exclusive_min=True, nullable=True,
             doc="`model: none`: the gas temperature from which hot air counts in the `flame` grid (0 there, 1 at "
                 "the hottest source's temperature; a source's own cells are 1); unset: ambient + 300 K, which "

@@ -39,8 +39,6 @@ FLAME_SPH_KEYS = [
             "diameter from its total Q); 0: chemistry alone."),
     Key("activation_temperature", float, 1000.0, unit="K", min=0.0,
         doc="Arrhenius activation temperature T_a."),
-    Key("radiative_fraction", float, 0.3, min=0.0, max=0.95,
-        doc="Fraction of the reaction heat radiated away (does not heat the gas)."),
     # coupling with the air
     Key("buoyancy", float, 1.0, min=0.0,
         doc="Scale of the buoyant acceleration g (T - T_air) / T on the particles."),
