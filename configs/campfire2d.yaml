@@ -30,9 +30,8 @@ flame:
   # The paper's flame: SPH particles of burning gas (docs/flame.md) emitted from the pile, heating and pushing the
   # air. `model: none` is the cheap option: the pile heats the air directly (docs/air.md).
   model: sph
-  # The burning gas gives its heat to the air it mixes with within a few substeps (the grid cell is the same
+  # heat_transfer: direct (the default): what the gas burns heats the air cell it burns in (the cell is the same
   # gas), so the air is heated where the fuel burns; the plume then follows the line-plume law (docs/validation.md).
-  heat_exchange_time: 0.03
   sources:
     - shape: box           # the burning wood: a 0.5 m wide, 0.15 m tall pile on the ground
       center: [0.0, 0.075]

@@ -30,7 +30,7 @@ flame:
   # air. `model: none` is the cheap option: the pile heats the air directly (docs/air.md).
   model: sph
   particle_spacing: 0.03     # m: ~4 particles per air cell (dx 4.7 cm at production); 0.02 costs 2.3x as much
-  heat_exchange_time: 0.03   # s: the burning gas heats the air it mixes with where it burns (docs/validation.md)
+  # heat_transfer: direct (the default): what the gas burns heats the air cell it burns in (docs/flame.md)
   sources:
     - shape: cylinder
       center: [0.0, 0.0, 0.0]

@@ -50,7 +50,9 @@ class FuelSource:
     """A fuel surface emitting burning gas: ``shape`` disk | box | cylinder | sphere (see docs/flame.md).
 
     ``center`` (m): the disk's face centre, the box's centre, the cylinder's base centre, the sphere's centre;
-    ``size`` (m) full box extents; ``radius``, ``height`` (m); ``heat_release_rate`` Q (W; 2D W/m).
+    ``size`` (m) full box extents; ``radius``, ``height`` (m); ``heat_release_rate`` Q (W; 2D W/m);
+    ``emission`` ``surface`` (the gas leaves the shape's faces, the bottom shut) or ``volume`` (a porous fuel bed:
+    the gas is born anywhere inside a box, cylinder or sphere, moving up).
     """
 
     shape: str = "disk"
@@ -59,6 +61,7 @@ class FuelSource:
     radius: float = 0.15
     height: float = 0.1
     heat_release_rate: float = 50e3
+    emission: str = "surface"
 
 
 def characteristic_diameter(heat_release_rate: float, dimension: int, ambient_temperature: float = 300.0,
@@ -75,12 +78,22 @@ def characteristic_diameter(heat_release_rate: float, dimension: int, ambient_te
 
 
 # ----------------------------------------------------------------------------------------------- emission surfaces
+EMISSIONS = ("surface", "volume")
+HEAT_TRANSFERS = ("direct", "exchange")
+
+
 def _patches(source: FuelSource, dimension: int) -> list:
-    """The source's emitting surface as (kind, params, area) patches; the bottom of a box/cylinder is shut."""
+    """The source's emitting surface as (kind, params, area) patches; the bottom of a box/cylinder is shut.
+    With ``emission: volume`` one ("volume", (lower corner, upper corner) or (centre, radius, height), area)
+    patch whose area is the source's horizontal cross-section (the gas born inside leaves upward through it)."""
     cx, cy, cz = (float(c) for c in source.center)
     r = float(source.radius)
     if source.shape not in SHAPES:
         raise SceneError(f"flame source shape {source.shape!r} is not one of {', '.join(SHAPES)}")
+    if source.emission not in EMISSIONS:
+        raise SceneError(f"flame source emission {source.emission!r} is not one of {', '.join(EMISSIONS)}")
+    if source.emission == "volume":
+        return [_volume_patch(source, dimension)]
     if dimension == 2:
         cz = 0.0
         if source.shape == "disk":
@@ -114,6 +127,21 @@ def _patches(source: FuelSource, dimension: int) -> list:
             ("rect", ((lo[0], lo[1], hi[2]), (sx, 0, 0), (0, sy, 0), (0, 0, 1)), sx * sy)]
 
 
+def _volume_patch(source: FuelSource, dimension: int):
+    cx, cy, cz = (float(c) for c in source.center)
+    r = float(source.radius)
+    if source.shape == "disk":
+        raise SceneError("flame.sources[].emission: volume needs a source with a volume (box, cylinder or sphere), "
+                         "not a disk")
+    if source.shape == "sphere":
+        return ("ball", (cx, cy, cz, r), 2 * r if dimension == 2 else math.pi * r * r)
+    if source.shape == "cylinder":
+        return ("cylinder", (cx, cy, cz, r, float(source.height)), 2 * r if dimension == 2 else math.pi * r * r)
+    sx, sy, sz = (float(v) for v in source.size)
+    lo, hi = (cx - sx / 2, cy - sy / 2, cz - sz / 2), (cx + sx / 2, cy + sy / 2, cz + sz / 2)
+    return ("block", (lo, hi), sx if dimension == 2 else sx * sz)
+
+
 def surface_area(source: FuelSource, dimension: int) -> float:
     """Emitting area (m^2; 2D: length, m) of ``source``."""
     return float(sum(p[2] for p in _patches(source, dimension)))
@@ -133,7 +161,37 @@ def sample_surface(source: FuelSource, count: int, rng: np.random.Generator, dim
     for index, (kind, params, _) in enumerate(patches):
         sel = which == index
         ua, ub = a[sel], b[sel]
-        if kind == "segment":
+        if kind in ("ball", "cylinder", "block"):  # emission: volume, uniform in the volume, moving up
+            normals[sel] = (0.0, 1.0, 0.0)
+            uc = rng.random(ua.size)
+            if kind == "block":
+                lo, hi = (np.asarray(v, dtype=float) for v in params)
+                points[sel] = lo + np.column_stack([ua, ub, uc]) * (hi - lo)
+                if dimension == 2:
+                    points[sel, 2] = 0.0
+            elif kind == "cylinder":
+                cx, cy, cz, r, h = params
+                if dimension == 2:
+                    points[sel] = np.column_stack([cx + r * (2 * ua - 1), cy + h * ub, np.zeros(ua.size)])
+                else:
+                    rad = r * np.sqrt(ua)
+                    angle = 2 * math.pi * ub
+                    points[sel] = np.column_stack([cx + rad * libm.cos(angle), cy + h * uc,
+                                                   cz + rad * libm.sin(angle)])
+            else:  # ball: the radius by the inverse of its CDF r^d, the direction uniform
+                cx, cy, cz, r = params
+                rad = r * ua ** (1.0 / dimension)
+                if dimension == 2:
+                    angle = 2 * math.pi * ub
+                    points[sel] = np.column_stack([cx + rad * libm.cos(angle), cy + rad * libm.sin(angle),
+                                                   np.zeros(ua.size)])
+                else:
+                    cos_t = 2 * ub - 1
+                    sin_t = np.sqrt(np.maximum(0.0, 1 - cos_t ** 2))
+                    angle = 2 * math.pi * uc
+                    points[sel] = np.column_stack([cx + rad * sin_t * libm.cos(angle), cy + rad * cos_t,
+                                                   cz + rad * sin_t * libm.sin(angle)])
+        elif kind == "segment":
             (x0, y0), (x1, y1), (nx, ny) = params
             points[sel, 0] = x0 + (x1 - x0) * ua
             points[sel, 1] = y0 + (y1 - y0) * ua
@@ -195,7 +253,7 @@ class FlameSolver:
                  activation_temperature: float = 1000.0, radiative_fraction: float = 0.3,
                  buoyancy: float = 1.0, drag_time: float = 0.05, heat_exchange_time: float = 0.2,
                  burnt_fraction: float = 0.02, removal_excess_temperature: float = 30.0, max_age: float = 3.0,
-                 max_substeps: int = 64):
+                 max_substeps: int = 64, heat_transfer: str = "direct"):
         if dimension not in (2, 3):
             raise SceneError(f"flame: dimension {dimension} is not 2 or 3")
         if particle_spacing is None:
@@ -244,6 +302,11 @@ class FlameSolver:
         self.buoyancy = float(buoyancy)
         self.drag_time = float(drag_time)
         self.heat_exchange_time = float(heat_exchange_time)
+        if heat_transfer not in HEAT_TRANSFERS:
+            raise SceneError(f"flame.heat_transfer must be one of {', '.join(HEAT_TRANSFERS)}, not {heat_transfer!r}")
+        # direct: the grid holds the gas's heat and the particles carry fuel at the air's temperature (docs/flame.md)
+        self.heat_transfer = heat_transfer
+        self._direct = heat_transfer == "direct"
         self.burnt_fraction = float(burnt_fraction)
         self.removal_excess_temperature = float(removal_excess_temperature)
         self.max_age = float(max_age)
@@ -323,7 +386,8 @@ class FlameSolver:
         """The flame of a resolved scene (``scene.flame.model == 'sph'``), coupled to ``air``."""
         f = scene.flame
         sources = tuple(FuelSource(shape=s.shape, center=tuple(s.center), size=tuple(s.size), radius=s.radius,
-                                   height=s.height, heat_release_rate=s.heat_release_rate) for s in f.sources)
+                                   height=s.height, heat_release_rate=s.heat_release_rate, emission=s.emission)
+                        for s in f.sources)
         return cls(dimension=scene.dimension, sources=sources, seed=scene.seed, air=air,
                    ambient_temperature=scene.domain.ambient_temperature,
                    particle_spacing=f.particle_spacing, smoothing_ratio=f.smoothing_ratio,
@@ -337,7 +401,7 @@ class FlameSolver:
                    radiative_fraction=f.radiative_fraction, buoyancy=f.buoyancy, drag_time=f.drag_time,
                    heat_exchange_time=f.heat_exchange_time, burnt_fraction=f.burnt_fraction,
                    removal_excess_temperature=f.removal_excess_temperature, max_age=f.max_age,
-                   max_substeps=f.max_substeps)
+                   max_substeps=f.max_substeps, heat_transfer=f.heat_transfer)
 
     # ------------------------------------------------------------------------------------------------- properties
     def rest_density(self, temperature):
@@ -351,7 +415,10 @@ class FlameSolver:
         return int(self.positions.shape[0])
 
     def heat_on_particles(self) -> float:
-        """Sensible heat sum m c_p (T - T_amb) of the particles (J; 2D J/m)."""
+        """Sensible heat sum m c_p (T - T_amb) of the particles (J; 2D J/m); 0 with ``heat_transfer: direct``,
+        where their temperature is the air's and the grid holds the heat."""
+        if self._direct:
+            return 0.0
         return float(np.sum(self.mass * self.specific_heat * (self.temperature - self.ambient_temperature)))
 
     def heat_balance(self) -> float:
@@ -443,6 +510,8 @@ class FlameSolver:
             air_velocity = np.zeros((n, 3))
             air_temperature = np.full(n, self.ambient_temperature)
 
+        if self._direct:  # the parcel is the air it is in: its temperature is the grid's (docs/flame.md)
+            self.temperature[:] = air_temperature
         self.density, neighbours = sph_density(positions=self.positions, mass=self.mass, grid=grid, h=h,
                                                dimension=d, width=self._table_width, table=self._table)
         self._table_width = neighbours.table.shape[1]
@@ -468,13 +537,18 @@ class FlameSolver:
         released = burnt_mass * self.heat_of_combustion
         self.heat_released += released
         self.heat_radiated += self.radiative_fraction * released
-        self.heat_to_fuel += burnt_mass * self.preheat_per_fuel
+        if not self._direct:
+            self.heat_to_fuel += burnt_mass * self.preheat_per_fuel
 
         impulse, heat = coupling.exchange(
             air=self.air, positions=self.positions, velocities=self.velocities, mass=self.mass,
             temperature=self.temperature, air_velocity=air_velocity, air_temperature=air_temperature, dt=dt,
-            drag_time=self.drag_time, heat_time=self.heat_exchange_time, specific_heat=self.specific_heat,
-            dimension=d, feedback=self.feedback)
+            drag_time=self.drag_time, heat_time=0.0 if self._direct else self.heat_exchange_time,
+            specific_heat=self.specific_heat, dimension=d, feedback=self.feedback)
+        if self._direct:  # the convective part of what burnt, into the cells where it burnt
+            heat = self.mass * burnt * ((1.0 - self.radiative_fraction) * self.heat_of_combustion)
+            if self.feedback:
+                coupling.deposit_heat(air=self.air, positions=self.positions, energy=heat, dimension=d)
         exchanged = float(heat.sum())
         if self.feedback:
             self.heat_to_grid += exchanged
@@ -515,6 +589,8 @@ class FlameSolver:
                             np.ascontiguousarray(upper, dtype=np.float64), axes, gone):
             return
         energy = self.mass[gone] * self.specific_heat * (self.temperature[gone] - self.ambient_temperature)
+        if self._direct:  # the particles hold no heat of their own
+            energy = np.zeros_like(energy)
         if self.feedback:
             coupling.deposit_heat(air=self.air, positions=self.positions[gone], energy=energy,
                                   dimension=self.dimension)
@@ -578,7 +654,8 @@ class FlameSolver:
         self.next_id += k
         temperature = np.full(k, self.emission_temperature)
         mass = np.full(k, self.particle_mass)
-        self.heat_emitted += float(np.sum(mass * self.specific_heat * (temperature - self.ambient_temperature)))
+        if not self._direct:
+            self.heat_emitted += float(np.sum(mass * self.specific_heat * (temperature - self.ambient_temperature)))
         add = dict(positions=positions, velocities=velocities, mass=mass, temperature=temperature,
                    fuel=np.full(k, self._birth_fuel), age=age, ids=ids, flame=np.zeros(k),
                    density=np.full(k, self.emission_density))

@@ -51,7 +51,10 @@ def test_flame_particles_are_written_and_read_back(tmp_path):
     assert np.isfinite(last["P"]).all() and np.all(last["widths"] > 0.0)
     flame = last["flame_intensity"]
     assert np.all((flame >= 0.0) & (flame <= 1.0)) and flame.max() > 0.0
-    assert np.all(last["temperature_K"] > 290.0) and last["temperature_K"].max() > 700.0  # emitted at 600 K
+    # heat_transfer: direct (the default): a particle is at the air's temperature where it is (docs/flame.md);
+    # the young fire's air is a few tens of K above ambient, and never above the gas's adiabatic 1604 K
+    assert np.all(last["temperature_K"] > 290.0) and last["temperature_K"].max() < 1604.0
+    assert last["temperature_K"].max() > 305.0  # the air around the burning gas has warmed
     assert np.all(last["gas_density"] > 0.0) and np.all((last["fuel"] >= 0.0) & (last["fuel"] <= 0.15))
     assert np.all(last["P"][:, 2] == 0.0)  # 2D: the plane z = 0
     assert np.all(last["age"] <= 3 / 24 + 1e-6)

@@ -33,13 +33,17 @@ def _grid_totals(air, dimension):
     return momentum, air.temperature.sum() * cell_heat
 
 
+@pytest.mark.parametrize("heat_transfer", ["direct", "exchange"])
 @pytest.mark.parametrize("dimension", [2, 3])
-def test_heat_and_momentum_conserved_every_step(dimension):
+def test_heat_and_momentum_conserved_every_step(dimension, heat_transfer):
+    """exchange: the particles hold heat and hand it over; direct: they hold none, the grid gets the convective
+    part of what burns where it burns (emitted, preheat and on-particle heat all 0)."""
     air = _air(dimension, wind=(0.4, 0.0, 0.1))
     source = FuelSource(shape="box", center=(0.0, 0.08, 0.0), size=(0.2, 0.06, 0.2),
                         heat_release_rate=20e3 if dimension == 2 else 15e3)
     flame = FlameSolver(dimension=dimension, sources=[source], air=air, seed=5,
-                        particle_spacing=0.01 if dimension == 2 else 0.02, max_age=0.06)
+                        particle_spacing=0.01 if dimension == 2 else 0.02, max_age=0.06,
+                        heat_transfer=heat_transfer)
     momentum0, heat0 = _grid_totals(air, dimension)
     removed = 0
     for step in range(60):
@@ -59,7 +63,12 @@ def test_heat_and_momentum_conserved_every_step(dimension):
                                    atol=1e-12 * max(1.0, np.abs(momentum).max()))
         assert np.any(flame.momentum_to_grid != before) or flame.count == 0
     assert flame.heat_released > 0.0 and flame.heat_to_grid > 0.0 and removed > 0  # all paths exercised
-    assert flame.heat_on_particles() > 0.0
+    if heat_transfer == "exchange":
+        assert flame.heat_on_particles() > 0.0
+    else:
+        assert flame.heat_on_particles() == 0.0 and flame.heat_emitted == 0.0 and flame.heat_to_fuel == 0.0
+        assert flame.heat_to_grid == pytest.approx((1.0 - flame.radiative_fraction) * flame.heat_released,
+                                                   rel=1e-12)
     if dimension == 2:
         assert np.all(air.w == 0.0)
 

@@ -73,6 +73,50 @@ def test_surface_samples_lie_on_the_surface(dimension):
         assert np.all(np.sum((points - middle) * normals, axis=1) >= -1e-12)
 
 
+@pytest.mark.parametrize("dimension", [2, 3])
+def test_volume_emission_fills_the_fuel_bed_uniformly_and_leaves_upward(dimension):
+    """emission: volume (a porous pile): points inside the shape, uniform by volume (the share in the lower
+    half of a box's height and in the inner half of a cylinder's radius within 4 sigma of 1/2 and (1/2)^d/..),
+    normals up; the area is the cross-section the gas leaves through; a disk has no volume."""
+    rng = np.random.default_rng(3)
+    n = 20000
+    c = np.array([0.1, 0.2, -0.1 if dimension == 3 else 0.0])
+    sigma = 4.0 * math.sqrt(0.25 / n)
+    box = FuelSource(shape="box", center=tuple(c), size=(0.4, 0.2, 0.3), emission="volume")
+    assert surface_area(box, dimension) == pytest.approx(0.4 if dimension == 2 else 0.4 * 0.3, rel=1e-12)
+    points, normals = sample_surface(box, n, rng, dimension)
+    rel = points - c
+    half = np.array([0.2, 0.1, 0.15])[:dimension]
+    assert np.all(np.abs(rel[:, :dimension]) <= half + 1e-12)
+    assert abs(np.mean(rel[:, 1] < 0.0) - 0.5) < sigma
+    assert np.all(normals == (0.0, 1.0, 0.0))
+    cylinder = FuelSource(shape="cylinder", center=tuple(c), radius=0.2, height=0.3, emission="volume")
+    assert surface_area(cylinder, dimension) == pytest.approx(0.4 if dimension == 2 else math.pi * 0.04, rel=1e-12)
+    points, _ = sample_surface(cylinder, n, rng, dimension)
+    rel = points - c
+    radial = np.abs(rel[:, 0]) if dimension == 2 else np.linalg.norm(rel[:, [0, 2]], axis=1)
+    assert np.all(radial <= 0.2 + 1e-12) and np.all((rel[:, 1] >= 0.0) & (rel[:, 1] <= 0.3))
+    inner = 0.5 if dimension == 2 else 0.25  # the inner half radius holds half the width, a quarter of the area
+    assert abs(np.mean(radial < 0.1) - inner) < sigma
+    sphere = FuelSource(shape="sphere", center=tuple(c), radius=0.2, emission="volume")
+    points, _ = sample_surface(sphere, n, rng, dimension)
+    distance = np.linalg.norm(points - c, axis=1)
+    assert np.all(distance <= 0.2 + 1e-12) and abs(np.mean(distance < 0.1) - 0.5 ** dimension) < sigma
+    if dimension == 2:
+        assert np.all(points[:, 2] == 0.0)
+    with pytest.raises(SceneError, match="volume"):
+        surface_area(FuelSource(shape="disk", radius=0.2, emission="volume"), dimension)
+
+
+def test_the_scene_refuses_volume_emission_from_a_disk(tmp_path):
+    from ember_bake.scene import load_scene
+
+    path = tmp_path / "s.yaml"
+    path.write_text("scene: {dimension: 3}\nflame:\n  model: sph\n  sources: [{shape: disk, emission: volume}]\n")
+    with pytest.raises(SceneError, match=r"flame\.sources\[0\]\.emission"):
+        load_scene(path)
+
+
 def test_emission_does_not_depend_on_dt():
     source = FuelSource(shape="disk", center=(0, 0.1, 0), radius=0.1, heat_release_rate=20e3)
     kwargs = dict(dimension=3, sources=[source], seed=4, ignition_temperature=5000.0, pre_exponential=0.0,
@@ -147,7 +191,7 @@ def test_a_steady_flame_gives_the_air_the_convective_heat_release_rate():
 def test_isolated_hot_particle_rises_with_buoyancy_and_burns():
     source = FuelSource(shape="disk", center=(0, 0, 0), radius=0.05, heat_release_rate=0.0)
     flame = FlameSolver(dimension=3, sources=[source], drag_time=0.0, heat_exchange_time=0.0,
-                        ambient_temperature=300.0)
+                        ambient_temperature=300.0, heat_transfer="exchange")  # a particle with its own heat
     flame.positions = np.zeros((1, 3))
     flame.velocities = np.zeros((1, 3))
     flame.mass = np.array([flame.particle_mass])

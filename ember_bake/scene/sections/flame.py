@@ -22,6 +22,8 @@ def _source_checks(source, context):
     problems = []
     if source.shape == "box" and min(source.size[: context.dimension]) <= 0.0:
         problems.append(("size", f"{list(source.size[:context.dimension])} must be positive for a box"))
+    if source.emission == "volume" and source.shape == "disk":
+        problems.append(("emission", "'volume' needs a source with a volume (box, cylinder or sphere), not a disk"))
     return problems
 
 
@@ -34,6 +36,11 @@ SOURCE = Section(
         Key("size", "vec", PerDimension((0.4, 0.1), (0.4, 0.1, 0.4)), unit="m", min=0.0, doc="Full extents of a box."),
         Key("radius", float, 0.15, unit="m", min=0.0, exclusive_min=True, doc="Radius of a disk, cylinder or sphere."),
         Key("height", float, 0.1, unit="m", min=0.0, doc="Height of a cylinder."),
+        Key("emission", str, "surface", choices={
+            "surface": "the SPH gas leaves the shape's faces (a box's or cylinder's bottom is shut)",
+            "volume": "a porous fuel bed (a wood pile): the SPH gas is born anywhere inside the box, cylinder or "
+                      "sphere, moving up"},
+            doc="`model: sph`: where a source's burning gas is born (docs/flame.md, Emission)."),
         Key("heat_release_rate", float, 50e3, unit="W", min=0.0,
             doc="Heat the fire releases (a campfire is 20-100 kW); in 2D per metre of depth, W/m."),
         Key("temperature", float, 1200.0, unit="K", min=0.0, exclusive_min=True,

@@ -44,8 +44,16 @@ FLAME_SPH_KEYS = [
         doc="Scale of the buoyant acceleration g (T - T_air) / T on the particles."),
     Key("drag_time", float, 0.05, unit="s", min=0.0,
         doc="Relaxation time of a particle's velocity toward the air's (entrainment); 0 disables."),
+    Key("heat_transfer", str, "direct", choices={
+        "direct": "each particle's reaction heat goes into the air cells where it burns; the particles carry the "
+                  "fuel at the air's temperature, so the gas's heat is held once, by the grid",
+        "exchange": "the particles hold their own heat and exchange it with the air over heat_exchange_time "
+                    "(before 2026-12-24: the gas's heat capacity counted twice, the fire's heat reached the air "
+                    "too high; docs/validation.md)"},
+        doc="How the burning gas's heat reaches the air grid (docs/flame.md, Coupling)."),
     Key("heat_exchange_time", float, 0.2, unit="s", min=0.0,
-        doc="Relaxation time of a particle's temperature toward the air's (heat into the grid); 0 disables."),
+        doc="`heat_transfer: exchange`: relaxation time of a particle's temperature toward the air's (heat into "
+            "the grid); 0 disables."),
     # life and death
     Key("burnt_fraction", float, 0.02, min=0.0, max=1.0,
         doc="A particle is burnt when its fuel falls below this fraction of the emitted fuel."),
