@@ -11,8 +11,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _bake(scene: Path, out: Path, cache_dir: Path, extra=()) -> float:
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir))
+def _bake(scene: Path, out: Path, cache_dir: Path, extra=(), environ=None) -> float:
+    env = dict(os.environ if environ is None else environ, NUMBA_CACHE_DIR=str(cache_dir))
     started = time.perf_counter()
     subprocess.run([sys.executable, "-m", "ember_bake", "bake", str(scene), "--out", str(out), "--overwrite",
                     "--progress", "none", *extra], check=True, env=env, cwd=REPO)
@@ -48,6 +48,44 @@ def run(quick: bool) -> list:
                          "unit": "frames/s", "params": dict(params, frames=count, quality="preview", flame=flame,
                                                              includes="process start and numba cache load")})
         rows.extend(_flame_cost(work, quick))
+        rows.extend(_shared_node(work, quick))
+    return rows
+
+
+def _shared_node(work: Path, quick: bool) -> list:
+    """Issue 17's shared farm node: a 60 kW SPH-flame bake (configs/campfire3d.yaml at resolution 64, 12 frames,
+    no pre-roll) on the idle machine, then beside as many busy processes as the machine has cores, with the
+    choices a farm job could make: two threads spinning (OpenMP's default wait), two threads waiting passively,
+    one thread, and ember-bake's default (no --threads: node.py takes the free cores and, on a busy node, the
+    passive wait). The default should not lose to one thread."""
+    from ember_bake.node import usable_cores
+
+    scene = REPO / "configs" / "campfire3d.yaml"
+    extra = ("--frames", "1001-1006" if quick else "1001-1012", "--set", "flame.sources[0].heat_release_rate=60kW",
+             "--set", "domain.resolution=64", "--set", "scene.preroll=0")
+    base = {k: v for k, v in os.environ.items() if k not in ("NUMBA_NUM_THREADS", "OMP_WAIT_POLICY")}
+    cores = usable_cores()
+    cases = {"busy.threads_all_spinning": (("--threads", str(cores)), {}),
+             "busy.threads_all_passive": (("--threads", str(cores)), {"OMP_WAIT_POLICY": "PASSIVE"}),
+             "busy.one_thread": (("--threads", "1"), {}),
+             "busy.default": ((), {})}
+    out = work / "shared"
+    _bake(scene, out, work / "numba-cache", extra, base)  # compiles
+    params = {"scene": "configs/campfire3d.yaml", "heat_release_rate": "60 kW", "resolution": 64,
+              "frames": extra[1], "cores": cores, "includes": "process start and numba cache load"}
+    rows = [{"name": "bake.shared_node.idle.default", "value": _bake(scene, out, work / "numba-cache", extra, base),
+             "unit": "s", "params": dict(params, neighbours=0)}]
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(cores)]
+    try:
+        time.sleep(1.0)
+        for name, (flags, env) in cases.items():
+            seconds = _bake(scene, out, work / "numba-cache", (*extra, *flags), dict(base, **env))
+            rows.append({"name": f"bake.shared_node.{name}", "value": seconds, "unit": "s",
+                         "params": dict(params, neighbours=cores, flags=" ".join(flags) or "(none)", **env)})
+    finally:
+        for process in busy:
+            process.kill()
+            process.wait()
     return rows
 
 

@@ -40,17 +40,29 @@ def _frames(value: str | None):
     return first, last
 
 
-def _limit_threads(threads: int | None) -> None:
-    """Bound numba's threads (a farm job shares its machine). Must run before numba starts its pool."""
-    if threads is None:
-        return
-    if threads < 1:
+def _limit_threads(threads: int | None) -> int:
+    """Bound numba's threads (a farm job shares its machine). Must run before numba starts its pool. Without
+    ``--threads`` (or ``NUMBA_NUM_THREADS``) the bake takes the cores the node has free (``node.py``). Returns
+    the threads numba had before, for :func:`_restore_threads`."""
+    if threads is not None and threads < 1:
         raise SceneError(f"--threads {threads}: must be at least 1")
-    os.environ["NUMBA_NUM_THREADS"] = str(threads)
-    if "numba" in sys.modules:
-        import numba
+    if threads is not None:
+        os.environ["NUMBA_NUM_THREADS"] = str(threads)
+    else:
+        from ember_bake.node import choose_threads
 
-        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        threads = choose_threads()["threads"]
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    return before
+
+
+def _restore_threads(before: int) -> None:
+    import numba
+
+    numba.set_num_threads(before)
 
 
 @click.group(cls=_DefaultToBake, context_settings={"help_option_names": ["-h", "--help"]})
@@ -83,7 +95,16 @@ def cli():
 def bake(scene_path, frames, out_dir, overrides, quality, profile, resume, overwrite, break_lock, progress, threads,
          verbose):
     """Bake SCENE: one .vdb per frame, one ember archive, a manifest."""
-    _limit_threads(threads)
+    before = _limit_threads(threads)
+    try:
+        _bake(scene_path, frames, out_dir, overrides, quality, profile, resume, overwrite, break_lock, progress,
+              verbose)
+    finally:
+        _restore_threads(before)  # (an in-process caller keeps its own thread count)
+
+
+def _bake(scene_path, frames, out_dir, overrides, quality, profile, resume, overwrite, break_lock, progress,
+          verbose):
     _configure_logging(verbose)
     from ember_bake.bake import Baker
     from ember_bake.progress import make_reporter
