@@ -21,8 +21,9 @@ from dataclasses import dataclass, field
 
 from ember_bake.errors import SceneError
 from ember_bake.farm.plan import Variation, parse_vary
+from ember_bake.scene.presets import PRESETS
 
-QUALITIES = ("preview", "production", "reference")
+QUALITIES = tuple(PRESETS)  # preview, production, reference (scene/presets.py)
 REFERENCE_REFINEMENT = 1.5
 REFERENCE_NAME = "reference-fine"
 STUDY_PREROLL = "scene.preroll=0"

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import click
 
+from ember_bake.cli.options import QUALITIES, frames_option, parse_frames, quality_option, set_option
+
 
 @click.command("study")
 @click.argument("scene_path", metavar="SCENE", type=click.Path(dir_okay=False))
@@ -15,13 +17,13 @@ import click
               help="An axis, varied alone from the --quality base (repeatable): domain.resolution=64,96,128, "
                    "embers.dt=1e-2,1e-3, air.advection=semi_lagrangian,maccormack, "
                    "air.pressure_tolerance=1e-2,1e-4, embers.scheme=exponential,adaptive.")
-@click.option("--qualities", default="preview,production,reference", show_default=True,
+@click.option("--qualities", default=",".join(QUALITIES), show_default=True,
               help="Quality presets to bake, comma-separated ('' for none).")
-@click.option("--quality", "base_quality", type=click.Choice(["preview", "production", "reference"]),
-              default="production", show_default=True, help="The base the --vary axes start from.")
+@quality_option("--quality", "base_quality", default="production", show_default=True,
+                help="The base the --vary axes start from.")
 @click.option("--seconds", type=float, help="Bake this many seconds of every setting (short studies).")
-@click.option("--frames", help="Frame range of every bake, FIRST-LAST (default: the scene's).")
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a key in every bake.")
+@frames_option("Frame range of every bake, FIRST-LAST (default: the scene's).")
+@set_option("Override a key in every bake.")
 @click.option("--reference-set", "reference_overrides", multiple=True, metavar="KEY=VALUE",
               help="Override a key of the reference bake only (after the derived refinements).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False),
@@ -33,7 +35,6 @@ def study(scene_path, varies, qualities, base_quality, seconds, frames, override
     """Bake SCENE at each quality preset and along --vary axes, plus a finer reference; measure wall time,
     peak memory, cache size and the error against the reference of ember statistics, same-id trajectories,
     centreline profiles, domain heat and divergence; convergence orders along refinement axes."""
-    from ember_bake.cli import _frames
     from ember_bake.study import plot, report
     from ember_bake.study.plan import plan_study
     from ember_bake.study.run import run_study
@@ -41,7 +42,7 @@ def study(scene_path, varies, qualities, base_quality, seconds, frames, override
     chosen = [q.strip() for q in qualities.split(",") if q.strip()]
     settings, reference, frame_range = plan_study(
         scene_path, varies=varies, qualities=chosen, base_quality=base_quality, overrides=overrides,
-        reference_overrides=reference_overrides, seconds=seconds, frames=_frames(frames))
+        reference_overrides=reference_overrides, seconds=seconds, frames=parse_frames(frames))
     out = Path(out_dir) if out_dir else Path("studies") / settings[0].scene.scene.name
     measures, ref = run_study(settings, reference, scene_path, out, frame_range, threads=threads, rebake=rebake,
                               log=lambda message: click.echo(message, err=True))

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from ember_bake.cli.options import frames_option, parse_frames, quality_option, set_option
+
 
 @click.command("wedge")
 @click.argument("scene_path", metavar="SCENE", type=click.Path(dir_okay=False))
@@ -35,9 +37,9 @@ import click
     help="Wedge directory: one bake per wedge, wedge.json, summary, contact sheet "
     "(default: wedges/SCENE_NAME).",
 )
-@click.option("--frames", help="Frame range of every bake, FIRST-LAST (default: the scene's).")
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a key in every wedge.")
-@click.option("--quality", type=click.Choice(["preview", "production", "reference"]), help="Quality preset.")
+@frames_option("Frame range of every bake, FIRST-LAST (default: the scene's).")
+@set_option("Override a key in every wedge.")
+@quality_option(help="Quality preset.")
 @click.option(
     "--scheduler",
     metavar="ADDRESS",
@@ -98,7 +100,6 @@ def wedge(
     """
     import logging
 
-    from ember_bake.cli import _frames
     from ember_bake.errors import SceneError
     from ember_bake.farm.plan import parse_vary
     from ember_bake.farm.run import WedgeOptions, WedgesFailed, run_wedges
@@ -118,7 +119,7 @@ def wedge(
         if value is not None and value < least:
             raise SceneError(f"{name} {value}: must be at least {least}")
     if frames is not None:
-        first, last = _frames(frames)
+        first, last = parse_frames(frames)
         frames = f"{first}-{last}"
     variations = [parse_vary(text) for text in varies]
     if out_dir is None:
