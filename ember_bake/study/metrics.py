@@ -175,6 +175,32 @@ def centreline_profile(temperature, velocity, grid: CellGrid, *, axis_xz, height
     return {"heights": heights, "temperature": sample_cells(temperature, grid, points), "velocity": vertical}
 
 
+def flame_presence(flame, grid: CellGrid, threshold: float) -> tuple:
+    """Per horizontal layer of a cell-centred ``flame`` array (y up): whether any cell reaches ``threshold``,
+    and the layers' heights (m). One frame's input to :func:`intermittency_height`."""
+    flame = np.asarray(flame)
+    present = (flame >= threshold).any(axis=(0, 2))
+    heights = grid.corner[1] + grid.dx * np.arange(flame.shape[1])
+    return present, heights
+
+
+def intermittency_height(presence, heights, fraction: float = 0.5) -> float:
+    """The height (m) above which the flame is present in less than ``fraction`` of the frames: the mean
+    flame height of fire science at 0.5 (Zukoski et al. 1985; Heskestad's L is this height). ``presence``:
+    (frames, layers) booleans; the highest layer whose frequency reaches ``fraction``, linear between it and
+    the next layer up. NaN when the flame is never present that often."""
+    frequency = np.mean(np.asarray(presence, dtype=np.float64), axis=0)
+    heights = np.asarray(heights, dtype=np.float64)
+    above = np.nonzero(frequency >= fraction)[0]
+    if above.size == 0:
+        return float("nan")
+    top = int(above[-1])
+    if top + 1 >= frequency.size:
+        return float(heights[top])
+    f0, f1 = frequency[top], frequency[top + 1]
+    return float(heights[top] + (f0 - fraction) / (f0 - f1) * (heights[top + 1] - heights[top]))
+
+
 def relative_l2(test, reference) -> float:
     """``‖test − reference‖ / ‖reference‖`` (NaN where the reference is zero everywhere)."""
     test, reference = np.asarray(test, np.float64), np.asarray(reference, np.float64)

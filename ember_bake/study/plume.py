@@ -32,6 +32,10 @@ from ember_bake.study import metrics
 G = GRAVITY
 CP_KJ = 1.005  # kJ/(kg K)
 LINE_C_U = 1.66
+# The flame counts as present in a layer where a cell of the `flame` grid reaches this: the value from which
+# the Blender add-on renders a cell at the soot's colour (FLAME_SOOT_SHARE in dcc/blender/addon.py, which
+# Blender imports on its own), so the measured flame height is the height of the flame an artist sees.
+VISIBLE_FLAME = 0.1
 LINE_C_T = 2.6
 
 
@@ -101,7 +105,7 @@ def measure_centreline(bake_dir, scene, records, heights, *, since: float) -> di
     ambient = scene.domain.ambient_temperature
     axis_xz = plume_axis(scene)
     low_mach = getattr(scene.air, "density_model", "boussinesq") == "low_mach"
-    samples, added, spans = [], 0.0, 0.0
+    samples, added, spans, presence, layer_heights = [], 0.0, 0.0, [], None
     previous_time = None
     for record in sorted(records, key=lambda r: r["frame"]):
         time_s = float(record["time"])
@@ -110,6 +114,10 @@ def measure_centreline(bake_dir, scene, records, heights, *, since: float) -> di
             grid = metrics.CellGrid.from_vdb_grid(grids["temperature"])
             samples.append(metrics.centreline_profile(grids["temperature"]["array"], grids["vel"]["array"], grid,
                                                       axis_xz=axis_xz, heights=heights))
+            if "flame" in grids:
+                present, layer_heights = metrics.flame_presence(
+                    grids["flame"]["array"], metrics.CellGrid.from_vdb_grid(grids["flame"]), VISIBLE_FLAME)
+                presence.append(present)
             if previous_time is not None:
                 added += float(record["stats"].get("air.heat_added_J", 0.0))
                 if not low_mach:  # a low-Mach air books the flame's heat in its own heat_added_J
@@ -120,7 +128,8 @@ def measure_centreline(bake_dir, scene, records, heights, *, since: float) -> di
             "dT": np.mean([s["temperature"] for s in samples], axis=0) - ambient,
             "u": np.mean([s["velocity"] for s in samples], axis=0),
             "dT_std": np.std([s["temperature"] for s in samples], axis=0),
-            "heat_rate_W": added / spans if spans > 0 else math.nan}
+            "heat_rate_W": added / spans if spans > 0 else math.nan,
+            "flame_height_50": (metrics.intermittency_height(presence, layer_heights) if presence else math.nan)}
 
 
 def validate_plume(scene_path, out_dir, *, quality: str = "production", seconds: float = 3.0,

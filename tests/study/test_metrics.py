@@ -111,3 +111,27 @@ def test_orders_and_pareto_front():
     assert math.isnan(metrics.convergence_orders([0.1, 0.05], [1.0, 0.0])[0])
     front = metrics.pareto_front([1, 2, 3, 4, 2.5], [5, 3, 1, 1, 4])
     assert list(front) == [True, True, True, False, False]
+
+
+def test_intermittency_height_is_where_the_flame_is_present_half_the_time():
+    """A flame whose top is uniform between 0.4 and 0.8 m over the frames: present at height z in the fraction
+    (0.8 - z) / 0.4 of them, so the 50 % height is 0.6 m (to the layer spacing, linear between layers)."""
+    heights = np.arange(40) * 0.025 + 0.0125
+    tops = np.linspace(0.4, 0.8, 101)
+    presence = heights[None, :] <= tops[:, None]
+    assert metrics.intermittency_height(presence, heights) == pytest.approx(0.6, abs=0.025 / 2)
+    assert metrics.intermittency_height(presence, heights, fraction=0.9) == pytest.approx(0.44, abs=0.025)
+    # a detached blob high above, present in 60 % of the frames, is the top the search finds first
+    blob = presence.copy()
+    blob[:61, 35] = True
+    assert metrics.intermittency_height(blob, heights) > 0.87
+    assert np.isnan(metrics.intermittency_height(np.zeros((5, 40), bool), heights))
+
+
+def test_flame_presence_reads_the_layers_of_a_grid():
+    flame = np.zeros((4, 6, 3))
+    flame[1, 2, 1] = 0.2
+    flame[2, 4, 0] = 0.05
+    present, heights = metrics.flame_presence(flame, metrics.CellGrid(corner=(0.0, 0.05, 0.0), dx=0.1), 0.1)
+    assert present.tolist() == [False, False, True, False, False, False]
+    np.testing.assert_allclose(heights, 0.05 + 0.1 * np.arange(6))
