@@ -31,6 +31,7 @@ from ember_bake.errors import CacheError, EmberBakeError, SceneError
 from ember_bake.farm import task as wedge_task
 from ember_bake.farm.plan import plan_wedges
 from ember_bake.farm.stats import format_csv, format_table
+from ember_bake.node import usable_cores
 
 WEDGE_MANIFEST = "wedge.json"
 WEDGE_SCHEMA = "ember-bake/wedge"
@@ -135,7 +136,7 @@ def _connect(options: WedgeOptions, wedges: int):
                 "threads_per_bake": options.threads or "cores / worker threads",
             },
         )
-    cores = wedge_task.available_cores()
+    cores = usable_cores()
     workers, threads = local_cluster_size(wedges, cores, options.workers, options.threads)
     options.threads = threads
     with dask.config.set({"distributed.scheduler.allowed-failures": max(3, options.retries)}):

@@ -32,6 +32,8 @@ import sys
 import time
 from pathlib import Path
 
+from ember_bake.node import usable_cores
+
 SCENE_FILE = "wedge.scene.yaml"
 LOG_FILE = "bake.log"  # the bake's JSON progress lines, every attempt appended
 ERR_FILE = "bake.err"  # its stderr
@@ -45,13 +47,6 @@ class WedgeInterrupted(RuntimeError):
     """The bake stopped resumably (pre-empted, killed): raising it lets Dask retry the task."""
 
 
-def available_cores() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
-
-
 def default_threads() -> int:
     """Cores of this machine divided by the bakes this Dask worker runs at once (its thread count)."""
     slots = 1
@@ -63,7 +58,7 @@ def default_threads() -> int:
         slots = max(1, int(getattr(state, "nthreads", None) or getattr(worker, "nthreads", 1)))
     except (ImportError, ValueError, AttributeError):
         pass
-    return max(1, available_cores() // slots)
+    return max(1, usable_cores() // slots)
 
 
 def _write_if_changed(path: Path, text: str) -> None:
