@@ -37,17 +37,25 @@ def test_correlations_reproduce_their_published_numbers():
 
 
 def test_3d_campfire_centreline_against_heskestad_and_mccaffrey(tmp_path):
+    """Issue 16's bands where the shipped campfire meets them: ΔT0 and u0 within ±20 % of Heskestad at 1, 1.5
+    and 2 m (above its mean flame height L = 0.61 m), and within ±25 % of McCaffrey at 1.5 and 2 m (inside his
+    plume regime, z/Q^(2/5) > 0.2: above 0.96 m at 50 kW; at 1 m, on that regime's edge, u0 is 0.76 of his).
+    The flame zone below 1 m does not meet them yet (docs/validation.md). Measured when written: Heskestad
+    ΔT0 0.87, 1.11, 1.01 and u0 0.84, 1.02, 0.96; McCaffrey ΔT0 1.10, 1.02 and u0 0.93, 0.88."""
     result = validate_plume("configs/campfire3d.yaml", tmp_path, quality="production", seconds=3.5,
                             average_from=2.0, heights=[1.0, 1.5, 2.0])
     assert result["q_delivered_kW"] == pytest.approx(result["q_convective_kW"], rel=0.03)  # (1 - chi_r) Q
-    for name in ("heskestad", "mccaffrey"):
-        assert np.all((result[name + "_ratio_dT"] > 0.6) & (result[name + "_ratio_dT"] < 1.3)), result
-        assert np.all((result[name + "_ratio_u"] > 0.65) & (result[name + "_ratio_u"] < 1.3)), result
+    for name, band, heights in (("heskestad", 0.2, slice(0, 3)), ("mccaffrey", 0.25, slice(1, 3))):
+        for quantity in ("dT", "u"):
+            ratio = result[f"{name}_ratio_{quantity}"][heights]
+            assert np.all(np.abs(ratio - 1.0) <= band), (name, quantity, ratio)
 
 
 def test_2d_campfire_is_a_line_plume(tmp_path):
-    result = validate_plume("configs/campfire2d.yaml", tmp_path, quality="production", seconds=4.5,
-                            average_from=2.5, heights=[1.0, 1.5, 2.0])
+    """The 2D plume sways: averaged over 2.5-4.5 s its u0 was 1.01-1.18 of the line plume's (2 % from the band),
+    over 2-6 s (docs/validation.md's window) 1.06-1.12, so the test averages over the longer window."""
+    result = validate_plume("configs/campfire2d.yaml", tmp_path, quality="production", seconds=6.0,
+                            average_from=2.0, heights=[1.0, 1.5, 2.0])
     assert result["q_delivered_kW"] == pytest.approx(result["q_convective_kW"], rel=0.03)  # kW/m, (1 - chi_r) Q
     ratio_u, ratio_dT = result["line_ratio_u"], result["line_ratio_dT"]
     assert np.all((ratio_u > 0.8) & (ratio_u < 1.2)), result  # C_u within 20 % of Yuan & Cox's
