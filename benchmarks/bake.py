@@ -52,6 +52,24 @@ def run(quick: bool) -> list:
     return rows
 
 
+def _shares(bake_dir: Path, prefix: str, params: dict) -> list:
+    """Issue 17 part 4: each solver's share of the written frames' wall time (the manifest's ``solver_s``),
+    and the rest (writing the caches), so the slowest part of a frame is visible."""
+    import json
+
+    frames = json.loads((bake_dir / "manifest.json").read_text())["frames"].values()
+    wall = sum(entry["wall_s"] for entry in frames)
+    spent = {}
+    for entry in frames:
+        for name, value in entry.get("solver_s", {}).items():
+            spent[name] = spent.get(name, 0.0) + value
+    spent["writing"] = wall - sum(spent.values())
+    share_params = dict(params, of="the written frames' wall time (pre-roll and process start not included)",
+                        frames_wall_s=round(wall, 3))
+    return [{"name": f"{prefix}.share.{name}", "value": value / wall, "unit": "fraction", "params": share_params}
+            for name, value in spent.items()]
+
+
 def _shared_node(work: Path, quick: bool) -> list:
     """Issue 17's shared farm node: a 60 kW SPH-flame bake (configs/campfire3d.yaml at resolution 64, 12 frames,
     no pre-roll) on the idle machine, then beside as many busy processes as the machine has cores, with the
@@ -106,6 +124,8 @@ def _flame_cost(work: Path, quick: bool) -> list:
                       "includes": "the scene's pre-roll, process start and numba cache load"}
             rows.append({"name": f"bake.campfire{dimension}.flame_{flame}.seconds", "value": seconds[flame],
                          "unit": "s", "params": params})
+            rows.extend(_shares(work / f"cost-{dimension}-{flame}", f"bake.campfire{dimension}.flame_{flame}",
+                                params))
         rows.append({"name": f"bake.campfire{dimension}.sph_over_none", "value": seconds["sph"] / seconds["none"],
                      "unit": "x", "params": {"scene": f"configs/{name}", "frames": frames,
                                              "target": 2.0 if dimension == "2d" else 3.0}})

@@ -89,6 +89,7 @@ class FrameRecord:
     wall_s: float
     embers_alive: int
     stats: dict = field(default_factory=dict)
+    solver_s: dict = field(default_factory=dict)  # wall seconds each solver stepped in the frame
 
 
 @dataclass
@@ -130,6 +131,7 @@ class Solvers:
         self.air = None
         self.flame = None
         self.embers = None
+        self._solver_s = {}  # wall seconds per solver since the last solver_seconds()
         if scene.air.model == "grid":
             from ember_bake.solvers.air import AirSolver
 
@@ -182,17 +184,21 @@ class Solvers:
                 raise SimulationError(f"a solver allows no time step (max_dt = {bound!r} s) at t = {now:.6g} s")
             # equal steps to the frame time, not full steps and a sliver
             dt = remaining / max(1, math.ceil(remaining / bound - 1e-9))
+            clock = wallclock.perf_counter()
             if self.flame is not None:
                 with threads_for(self.flame.count):
                     self.flame.step(dt)
+                clock = self._clock("flame", clock)
             with threads_for(self.grid_cells):
                 self.air.step(dt)
+            clock = self._clock("air", clock)
             if self.embers is not None:
                 count = max(1, math.ceil(dt / self.embers.max_dt() - 1e-9))
                 with threads_for(self.embers.count):
                     for _ in range(count):
                         self.embers.step(dt / count)
                 ember_steps += count
+                self._clock("embers", clock)
             now += dt
             substeps += 1
             if substeps > MAX_SUBSTEPS_PER_FRAME:
@@ -201,6 +207,16 @@ class Solvers:
                     f"{dt:.3g} s): the air is too fast for the grid; lower domain.resolution or air.max_speed, "
                     "or raise air.cfl")
         return substeps, ember_steps
+
+    def _clock(self, name: str, since: float) -> float:
+        now = wallclock.perf_counter()
+        self._solver_s[name] = self._solver_s.get(name, 0.0) + (now - since)
+        return now
+
+    def solver_seconds(self) -> dict:
+        """Wall seconds each solver spent stepping since the last call (the frame's share of each)."""
+        out, self._solver_s = self._solver_s, {}
+        return out
 
     def state(self) -> dict:
         state = {}
@@ -772,6 +788,7 @@ class Baker:
                         self._preroll_frame(solvers, frame, now, substeps, ember_steps, frame_started, stop)
                         continue
                     if frame < self.first_frame and frame not in rebake:
+                        solvers.solver_seconds()
                         continue  # before --frames: simulated, not written
                     scene_time = frame_time(scene, frame)
                     files = self._write_volume(solvers, frame, scene_time) if write_volumes else {}
@@ -790,7 +807,7 @@ class Baker:
                                                  "points": int(len(particles["ids"]))}
                     record = FrameRecord(frame=frame, time=scene_time, substeps=substeps, ember_steps=ember_steps,
                                          wall_s=wallclock.perf_counter() - frame_started, embers_alive=alive,
-                                         stats=solvers.stats())
+                                         stats=solvers.stats(), solver_s=solvers.solver_seconds())
                     records.append(record)
                     # The journal first: a saved state must never be ahead of it (a kill between the two
                     # would resume after a frame the manifest does not list).
@@ -820,6 +837,7 @@ class Baker:
         scene = self.scene
         start = scene.scene.frame_start
         stats = solvers.stats()  # the pre-roll's diagnostics are not the first frame's
+        solvers.solver_seconds()  # nor its solver times
         if (start - 1 - frame) % scene.output.checkpoint_every == 0 or stop.signal_number is not None:
             self._save_state(solvers, frame, now)
             self.manifest["state_frame"] = frame
@@ -900,7 +918,8 @@ class Baker:
         """Journal the frame at once (O(1) per frame); rewrite the whole manifest at most every
         MANIFEST_INTERVAL_S seconds and at the end, so a 10 000-frame bake does not spend its time there."""
         entry = {"time": record.time, "wall_s": round(record.wall_s, 6), "substeps": record.substeps,
-                 "ember_steps": record.ember_steps, "embers_alive": record.embers_alive, "files": files}
+                 "ember_steps": record.ember_steps, "embers_alive": record.embers_alive,
+                 "solver_s": {name: round(value, 6) for name, value in record.solver_s.items()}, "files": files}
         self.manifest["frames"][str(record.frame)] = entry
         self._journal.write(json.dumps({"frame": record.frame, **entry}) + "\n")
         self._journal.flush()

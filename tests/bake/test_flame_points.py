@@ -117,3 +117,20 @@ def test_the_flame_points_are_checksummed_and_a_damaged_frame_is_baked_again(tmp
     for frame in frames_a:
         for name in a[frame]:
             np.testing.assert_array_equal(a[frame][name], b[frame][name], err_msg=f"{frame}/{name}")
+
+
+def test_the_manifest_says_how_long_each_solver_stepped(tmp_path):
+    """issue 17 part 4: per frame, the wall seconds of the air, the flame and the embers (what the slowest
+    part of a frame is), each positive and together within the frame's wall time."""
+    import json
+
+    path = tmp_path / "s.yaml"
+    path.write_text(SCENE.replace("embers: {model: none}", "embers: {model: paper}")
+                    .replace('output: {vdb: "", grids: [temperature]}', "output: {grids: [temperature]}"))
+    Baker(load_scene(path), out_dir=tmp_path / "bake").run()
+    frames = json.loads((tmp_path / "bake" / "manifest.json").read_text())["frames"]
+    assert sorted(frames) == ["1", "2", "3", "4"]
+    for entry in frames.values():
+        seconds = entry["solver_s"]
+        assert set(seconds) == {"air", "flame", "embers"} and min(seconds.values()) > 0.0
+        assert sum(seconds.values()) <= entry["wall_s"] + 1e-6
