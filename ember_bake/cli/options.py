@@ -54,6 +54,8 @@ def limit_threads(threads: int | None) -> int:
         from ember_bake.node import choose_threads
 
         threads = choose_threads()["threads"]
+        if "numba" not in sys.modules:  # a fresh process: size numba's pool to it (no idle pool threads)
+            os.environ["NUMBA_NUM_THREADS"] = str(threads)
     import numba
 
     before = numba.get_num_threads()
