@@ -8,6 +8,7 @@ STEFAN_BOLTZMANN = 5.670374419e-8  # W/(m^2 K^4), CODATA 2018 (exact from the SI
 ATMOSPHERE = 101325.0  # Pa, the air's (constant) thermodynamic pressure
 GAS_CONSTANT_AIR = 287.05  # J/(kg K), specific gas constant of dry air
 AIR_HEAT_CAPACITY = 1005.0  # J/(kg K), c_p of dry air near 300 K
+AIR_OXYGEN_MASS_FRACTION = 0.232  # kg O2 per kg of dry air
 # kg/m^3: the ambient density the fire-plume correlations' D* = (Q / (rho c_p T sqrt(g)))^(2/5) is quoted with
 # (Heskestad; McCaffrey), a fixed number of the correlation rather than the scene's air
 CORRELATION_AIR_DENSITY = 1.2

@@ -12,6 +12,9 @@ import math
 
 import numba as nb
 
+from ember_bake.kernels.noise import counter_normal
+from ember_bake.kernels.staggered import sample_trilinear
+
 
 @nb.njit(parallel=True, cache=True)
 def permute_particles(order, positions, velocities, mass, temperature, fuel, age, ids, flame, density,
@@ -87,3 +90,32 @@ def removal_mask(fuel, temperature, air_temperature, age, positions, burnt_fuel,
         gone[p] = out
         count += out
     return count
+
+
+@nb.njit(parallel=True, cache=True)
+def disperse(positions, ids, diffusivity, seed, step_index, dt, ox, oy, oz, dx, dimension):
+    """The unresolved eddies' random walk of the particles over ``dt`` (s), in place (Itô form, the standard
+    Lagrangian model of turbulent diffusion; Pope, *Turbulent Flows*, 2000, §12.4)::
+
+        dx = grad(D) dt + sqrt(2 D dt) xi,      xi ~ N(0, 1) per axis
+
+    with ``diffusivity`` D (m^2/s) the air's cell-centred heat diffusivity (kappa + nu_t / Pr_t), so that the fuel
+    mixes as the air's heat and burnt fraction do. The drift grad(D) (central differences of the trilinear D half a
+    cell either side) keeps well-mixed particles well mixed where D varies (without it they would gather where it
+    is small). xi is :func:`noise.counter_normal` of (``seed``, the particle's id, ``step_index``, axis): the same on
+    any thread count and after a resume. ``dimension`` 2 moves x and y only. Grid corner ``ox, oy, oz``, cell ``dx``
+    (m)."""
+    half = 0.5 * dx
+    for p in nb.prange(positions.shape[0]):
+        x = positions[p, 0]
+        y = positions[p, 1]
+        z = positions[p, 2]
+        d = max(sample_trilinear(diffusivity, x, y, z, ox, oy, oz, dx, 0.5, 0.5, 0.5), 0.0)
+        for a in range(dimension):
+            ex = half if a == 0 else 0.0
+            ey = half if a == 1 else 0.0
+            ez = half if a == 2 else 0.0
+            upper = sample_trilinear(diffusivity, x + ex, y + ey, z + ez, ox, oy, oz, dx, 0.5, 0.5, 0.5)
+            lower = sample_trilinear(diffusivity, x - ex, y - ey, z - ez, ox, oy, oz, dx, 0.5, 0.5, 0.5)
+            positions[p, a] += (upper - lower) / dx * dt + math.sqrt(2.0 * d * dt) * counter_normal(
+                seed, ids[p], step_index, a)

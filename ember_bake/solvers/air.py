@@ -123,6 +123,9 @@ class AirSolver(AirTransport, AirReports):
     smoke, smoke_weight, smoke_yield
         Carry a smoke density (kg/m^3 of soot); its weight counts ``smoke_weight`` times in buoyancy; a
         source emits ``smoke_yield`` kg per J released (1e-9 kg/J ~ 15 g soot per kg of wood).
+    burnt_air
+        Carry the burnt fraction of the air (0..1: the share of its oxygen a non-premixed flame has used,
+        ``flame.reaction: oxygen_limited``, docs/flame.md); it is advected and mixes as heat does.
     viscosity, thermal_diffusivity
         m^2/s, implicit (stable at any value): the molecular part, or with ``turbulence_model='constant'`` the
         whole (a hand-set eddy value); 0 skips them there.
@@ -170,7 +173,7 @@ class AirSolver(AirTransport, AirReports):
                  multigrid_smoothing=None, second_order_pressure=True, density_model="boussinesq", seed=0,
                  turbulence_model="constant", turbulence_coefficient=None, turbulent_prandtl=None,
                  turbulent_schmidt=turbulence.SCHMIDT, radiative_fraction=0.0, scene_time_offset=0.0,
-                 scalar_advection="lagrangian"):
+                 scalar_advection="lagrangian", burnt_air=False):
         try:
             cells = tuple(int(c) for c in cells)
         except (TypeError, ValueError):
@@ -245,6 +248,8 @@ class AirSolver(AirTransport, AirReports):
         self.w = np.zeros(w_shape)
         self.temperature = np.full(cells, self.ambient_temperature)
         self.smoke = np.zeros(cells) if smoke else None
+        # the mass fraction of the air whose oxygen a non-premixed flame has used (0 fresh, 1 none left)
+        self.burnt_air = np.zeros(cells) if burnt_air else None
         self._potential = np.zeros(cells)  # x = p dt / (rho dx), m/s: the projection's unknown
         self._potential_dt = 0.0
         # low Mach: ln(T / T_before) of the non-advective heating since the last projection (dimensionless), and
@@ -383,10 +388,11 @@ class AirSolver(AirTransport, AirReports):
             air_heat.transform_temperature(field=self.temperature, kind=air_heat.DENSITY_RATIO,
                                           t_ambient=self.ambient_temperature)
         if self.scalar_advection == "conservative":  # flux form: the heat and the smoke are kept (advect.py)
-            fields = (self.temperature,) if self.smoke is None else (self.temperature, self.smoke)
-            outs = [_view(s[1], self.cells), _view(s[2], self.cells)][: len(fields)]
-            # the air entering through a side is ambient: T_amb (Boussinesq), rho / rho_amb = 1 (low Mach), no smoke
-            inflow = (1.0 if self.low_mach else self.ambient_temperature, 0.0)
+            fields = (self.temperature,) + tuple(f for f in (self.smoke, self.burnt_air) if f is not None)
+            outs = [_view(s[1], self.cells), _view(s[2], self.cells), _view(s[3], self.cells)][: len(fields)]
+            # the air entering through a side is ambient: T_amb (Boussinesq), rho / rho_amb = 1 (low Mach), no
+            # smoke, none of it burnt
+            inflow = (1.0 if self.low_mach else self.ambient_temperature, 0.0, 0.0)
             self._acc["scalar_substeps"] += conservative_cells(fields=fields, u=u, v=v, w=w, dx=self.dx, dt=dt,
                                                                inflow_values=inflow, outs=outs,
                                                                work=_view(s[0], self.cells))
@@ -403,6 +409,10 @@ class AirSolver(AirTransport, AirReports):
             out = _view(s[1], self.cells)
             clamped += scheme(field=self.temperature, offset=CELL, out=out, scratch=_view(s[0], self.cells), **common)
             self.temperature[...] = out
+        if self.burnt_air is not None and self.scalar_advection != "conservative":
+            out = _view(s[1], self.cells)
+            clamped += scheme(field=self.burnt_air, offset=CELL, out=out, scratch=_view(s[0], self.cells), **common)
+            self.burnt_air[...] = out
         if self.low_mach:
             air_heat.transform_temperature(field=self.temperature, kind=air_heat.DENSITY_RATIO,
                                           t_ambient=self.ambient_temperature)
@@ -425,9 +435,10 @@ class AirSolver(AirTransport, AirReports):
         self._acc["advection_clamped"] += clamped
         air_boundaries.enforce_cell_values(field=self.temperature, solid=self.solid, sides=self.sides,
                                     solid_value=self.ambient_temperature, inflow_value=self.ambient_temperature)
-        if self.smoke is not None:
-            air_boundaries.enforce_cell_values(field=self.smoke, solid=self.solid, sides=self.sides,
-                                        solid_value=0.0, inflow_value=0.0)
+        for scalar in (self.smoke, self.burnt_air):
+            if scalar is not None:
+                air_boundaries.enforce_cell_values(field=scalar, solid=self.solid, sides=self.sides,
+                                                   solid_value=0.0, inflow_value=0.0)
         # 2. heat sources
         if self.low_mach:
             before = _view(s[4], self.cells)
@@ -476,6 +487,8 @@ class AirSolver(AirTransport, AirReports):
                                               t_ambient=self.ambient_temperature)
         if self.les and self.smoke is not None:
             self._diffuse_cells(self.smoke, 0.0, 1.0 / self.turbulent_schmidt, 0.0, dt)
+        if self.burnt_air is not None and (self.thermal_diffusivity > 0.0 or self.les):  # it mixes as heat does
+            self._diffuse_cells(self.burnt_air, self.thermal_diffusivity, 1.0 / self.turbulent_prandtl, 0.0, dt)
         t_clamped = air_heat.clamp_range(field=self.temperature, lo=MIN_TEMPERATURE, hi=self.max_temperature)
         if t_clamped:
             self._acc["temperature_clamped"] += t_clamped

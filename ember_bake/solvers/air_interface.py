@@ -13,6 +13,10 @@ plain record of arrays with the same attributes, instead of guessing a subset:
   per-cell energy J and face velocity arrays), ``add_heat(energy)`` and ``add_momentum(du, dv, dw)``: it takes
   heat and momentum at its own density (``solvers/coupling.py``).
 
+An ``AirSolver`` also offers what the SPH flame's options read: ``burnt_air`` (cells, 0..1, or None: the share of
+the air's oxygen a non-premixed flame has used; ``flame.reaction: oxygen_limited`` writes into it) and
+``heat_diffusivity(out)`` (kappa + nu_t / Pr_t per cell, m^2/s: what ``flame.dispersion`` walks with).
+
 The embers read only the moving air, ``u, v, w, origin, dx`` (:data:`VELOCITY_ATTRIBUTES`), and the
 ``temperature`` where they convect towards it; the flame reads and writes all of it.
 

@@ -49,8 +49,10 @@ class AirReports:
                  "temperature": self.temperature.copy(), "pressure_potential": self._potential.copy(),
                  "pressure_potential_dt": float(self._potential_dt), "time": float(self.time),
                  "step_count": int(self.step_count)}
-        if self.smoke is not None:
-            state["smoke"] = self.smoke.copy()
+        # the eddy viscosity of the last step: the SPH flame's random walk reads it before the next step
+        for name in ("smoke", "burnt_air", "eddy_viscosity"):
+            if getattr(self, name) is not None:
+                state[name] = getattr(self, name).copy()
         if self.low_mach:
             state["expansion"] = self._expansion.copy()
             state["pressure_impulse"] = self._impulse.copy()
@@ -64,7 +66,8 @@ class AirReports:
 
         self._offered_dt = None  # said of the state before
 
-        names = ["u", "v", "w", "temperature"] + (["smoke"] if self.smoke is not None else [])
+        names = ["u", "v", "w", "temperature"] + [name for name in ("smoke", "burnt_air")
+                                                  if getattr(self, name) is not None]
         arrays = {name: getattr(self, name) for name in names}
         if self.low_mach:
             arrays.update(expansion=self._expansion, pressure_impulse=self._impulse)
@@ -76,6 +79,8 @@ class AirReports:
             if value.shape != target.shape:
                 raise CacheError(f"air state {name!r} has shape {value.shape}, the grid needs {target.shape}")
             target[...] = value
+        if self.eddy_viscosity is not None and "eddy_viscosity" in state:  # states saved before 2026-12-25 lack it
+            self.eddy_viscosity[...] = np.asarray(state["eddy_viscosity"])
         self._potential[...] = np.asarray(state["pressure_potential"])
         self._potential_dt = float(state["pressure_potential_dt"])
         self.time = float(state["time"])

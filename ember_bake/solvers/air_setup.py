@@ -216,4 +216,6 @@ def scene_arguments(scene) -> dict:
         seed=getattr(scene, "seed", 0), turbulence_model=air.turbulence.model,
         turbulence_coefficient=air.turbulence.coefficient, turbulent_prandtl=air.turbulence.prandtl,
         turbulent_schmidt=air.turbulence.schmidt, scene_time_offset=-float(getattr(scene, "preroll_time", 0.0)),
-        scalar_advection=getattr(air, "scalar_advection", "lagrangian"))
+        scalar_advection=getattr(air, "scalar_advection", "lagrangian"),
+        burnt_air=(flame is not None and getattr(flame, "model", "none") == "sph"
+                   and getattr(flame, "reaction", "premixed") == "oxygen_limited"))

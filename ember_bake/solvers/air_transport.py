@@ -30,6 +30,14 @@ class AirTransport:
                                            ghost_kind=self._filter_ghost_kind, out=self.eddy_viscosity,
                                            work=self._cell_work(3))
 
+    def heat_diffusivity(self, out):
+        """The diffusivity kappa + nu_t / Pr_t (m^2/s) the air's heat diffuses with, per cell, into ``out`` (the
+        cell shape), with the eddy viscosity of the last step: what the SPH flame's particles walk with."""
+        out.fill(self.thermal_diffusivity)
+        if self.eddy_viscosity is not None:
+            out += self.eddy_viscosity / self.turbulent_prandtl
+        return out
+
     def _diffuse_cells(self, field, diffusivity, eddy_ratio, inflow_value, dt):
         """Implicit diffusion of a cell field with ``diffusivity + eddy_ratio * nu_t`` (m^2/s): no flux through
         walls, slip and open sides and obstacles; ``inflow_value`` half a cell beyond inflow sides."""

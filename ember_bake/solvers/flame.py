@@ -26,25 +26,34 @@ import math
 
 import numpy as np
 
-from ember_bake.constants import GRAVITY
+from ember_bake.constants import AIR_OXYGEN_MASS_FRACTION, GRAVITY
 from ember_bake.errors import SceneError
 from ember_bake.kernels import libm
-from ember_bake.kernels.flame_reaction import react
-from ember_bake.kernels.flame_step import drift, kick, max_speed_squared, permute_particles, removal_mask
+from ember_bake.kernels.flame_reaction import limit_by_oxygen, react
+from ember_bake.kernels.flame_step import disperse, drift, kick, max_speed_squared, permute_particles, removal_mask
 from ember_bake.kernels.neighbours import build_cell_grid
 from ember_bake.kernels.sph import PARALLEL_MIN, SUPPORT, pressure_from_density, sph_density, sph_forces
 from ember_bake.kernels.threads import threads_for
 from ember_bake.scene.curves import is_curve, peak, value_at
 from ember_bake.solvers import coupling
 from ember_bake.solvers.air_interface import check_air
-from ember_bake.solvers.flame_sources import FuelSource, characteristic_diameter, sample_surface, surface_area
+from ember_bake.solvers.flame_sources import (
+    FuelSource,
+    bed_diameter,
+    characteristic_diameter,
+    sample_surface,
+    surface_area,
+)
 
 FLAME_STREAM = 0x464C414D  # "FLAM": the flame's random stream
+DISPERSION_STREAM = 0x44495350  # "DISP": xor-ed into the seed of the particles' random walk
 EMISSION_BLOCK = 0.05  # s of continuous time per emission draw
 SEARCH_REACH = 2  # neighbour cells of half the support radius (kernels/neighbours.py)
 
 PARTICLE_ARRAYS = ("positions", "velocities", "mass", "temperature", "fuel", "age", "ids", "flame", "density")
 HEAT_TRANSFERS = ("direct", "exchange")
+REACTIONS = ("premixed", "oxygen_limited")
+MIXING_LENGTHS = ("fire", "bed")
 
 
 class FlameSolver:
@@ -69,7 +78,8 @@ class FlameSolver:
                  activation_temperature: float = 1000.0, radiative_fraction: float = 0.3,
                  buoyancy: float = 1.0, drag_time: float = 0.05, heat_exchange_time: float = 0.2,
                  burnt_fraction: float = 0.02, removal_excess_temperature: float = 30.0, max_age: float = 3.0,
-                 max_substeps: int = 64, heat_transfer: str = "direct", scene_time_offset: float = 0.0):
+                 max_substeps: int = 64, heat_transfer: str = "direct", scene_time_offset: float = 0.0,
+                 reaction: str = "premixed", dispersion: bool = False, mixing_length: str = "fire"):
         if dimension not in (2, 3):
             raise SceneError(f"flame: dimension {dimension} is not 2 or 3")
         if particle_spacing is None:
@@ -125,13 +135,28 @@ class FlameSolver:
         # direct: the grid holds the gas's heat and the particles carry fuel at the air's temperature (docs/flame.md)
         self.heat_transfer = heat_transfer
         self._direct = heat_transfer == "direct"
+        if reaction not in REACTIONS:
+            raise SceneError(f"flame.reaction must be one of {', '.join(REACTIONS)}, not {reaction!r}")
+        # oxygen_limited: the fuel burns with the oxygen of the air cells it is in (docs/flame.md, Reaction)
+        self.reaction = reaction
+        self._oxygen_limited = reaction == "oxygen_limited"
+        if self._oxygen_limited and not (self._direct and self.feedback
+                                         and getattr(air, "burnt_air", None) is not None):
+            raise SceneError("flame.reaction: 'oxygen_limited' needs heat_transfer: direct and an air grid that "
+                             "carries its burnt fraction (air.model: grid)")
+        self.oxygen_per_fuel = AIR_OXYGEN_MASS_FRACTION * self.stoichiometric_ratio  # kg O2 per kg fuel
+        self.dispersion = bool(dispersion)
+        if self.dispersion and not (self.feedback and callable(getattr(air, "heat_diffusivity", None))):
+            raise SceneError("flame.dispersion needs an air grid (air.model: grid): the particles walk with its "
+                             "heat diffusivity")
         self.burnt_fraction = float(burnt_fraction)
         self.removal_excess_temperature = float(removal_excess_temperature)
         self.max_age = float(max_age)
         self.max_substeps = int(max_substeps)
 
         # derived constants (docs/flame.md, "Emission" and "Reaction")
-        self.initial_fuel = 1.0 / (1.0 + self.stoichiometric_ratio)  # Y0, premixed stoichiometric
+        # Y0: premixed stoichiometric; oxygen_limited: the gas is the wood's volatiles alone, its air the grid's
+        self.initial_fuel = 1.0 if self._oxygen_limited else 1.0 / (1.0 + self.stoichiometric_ratio)
         self.emission_temperature = float(emission_temperature if emission_temperature is not None
                                           else self.ignition_temperature)
         self.emission_density = self.rest_density(self.emission_temperature)
@@ -155,9 +180,16 @@ class FlameSolver:
         self.scene_time_offset = float(scene_time_offset)
         self._keyed = any(is_curve(s.heat_release_rate) for s in self.sources)
         # mixing time tau_mix = C sqrt(D*/g) of the whole fire (docs/flame.md, "Reaction"); a keyed fire's follows
-        # its heat release rate from substep to substep (_set_mixing_time), its flame intensity scale is its peak's
+        # its heat release rate from substep to substep (_set_mixing_time), its flame intensity scale is its peak's.
+        # mixing_length "bed": tau_mix = C sqrt(D/g) of the fuel bed's diameter D, whatever the fire's Q.
+        if mixing_length not in MIXING_LENGTHS:
+            raise SceneError(f"flame.mixing_length must be one of {', '.join(MIXING_LENGTHS)}, not {mixing_length!r}")
+        self.mixing_length = mixing_length
         self.fire_diameter = characteristic_diameter(sum(max(peak(s.heat_release_rate), 0.0) for s in self.sources),
                                                      self.dimension, self.ambient_temperature)
+        if mixing_length == "bed":
+            self.fire_diameter = bed_diameter(self.sources, self.dimension)
+            self._keyed = False  # nothing of tau_mix follows Q
         self.mixing_time = self.mixing_time_factor * math.sqrt(self.fire_diameter / GRAVITY)
         k_ad = self.pre_exponential * math.exp(-self.activation_temperature / self.adiabatic_temperature)
         self.reference_rate = self.initial_fuel * k_ad / (1.0 + k_ad * self.mixing_time)
@@ -180,6 +212,9 @@ class FlameSolver:
         self._blocks: dict = {}
         self._table_width = 32 if self.dimension == 3 else 16
         self._table = None  # the neighbour table's memory, reused from substep to substep
+        self._oxygen_work = None  # a cell grid for limit_by_oxygen, reused
+        self._diffusivity = None  # the air's heat diffusivity per cell, for the random walk, reused
+        self.substep_index = 0  # substeps taken: the random walk's counter (kernels/noise.py)
 
         self.time = 0.0
         self.next_id = 0
@@ -226,7 +261,8 @@ class FlameSolver:
                    heat_exchange_time=f.heat_exchange_time, burnt_fraction=f.burnt_fraction,
                    removal_excess_temperature=f.removal_excess_temperature, max_age=f.max_age,
                    max_substeps=f.max_substeps, heat_transfer=f.heat_transfer,
-                   scene_time_offset=-float(getattr(scene, "preroll_time", 0.0)))
+                   scene_time_offset=-float(getattr(scene, "preroll_time", 0.0)), reaction=f.reaction,
+                   dispersion=f.dispersion, mixing_length=f.mixing_length)
 
     # ------------------------------------------------------------------------------------------------- properties
     def rest_density(self, temperature):
@@ -331,6 +367,7 @@ class FlameSolver:
     def _substep(self, t0: float, t1: float) -> None:
         dt = t1 - t0
         self._stats["substeps"] += 1
+        self.substep_index += 1
         if self._keyed:
             self._set_mixing_time(0.5 * (t0 + t1))
         if self.count:
@@ -372,6 +409,8 @@ class FlameSolver:
         react(self.temperature, self.fuel, dt, self.pre_exponential, self.activation_temperature,
               self.ignition_temperature, self.heating_per_fuel, self.reference_rate, self.flame, burnt,
               self.mixing_time, self.initial_fuel)
+        if self._oxygen_limited:
+            self._limit_by_oxygen(burnt, dt)
         burnt_mass = float(np.sum(self.mass * burnt))
         released = burnt_mass * self.heat_of_combustion
         self.heat_released += released
@@ -397,10 +436,38 @@ class FlameSolver:
             self.heat_lost += exchanged
         self._stats["heat_exchanged"] += exchanged
 
+        if self.dispersion:  # the unresolved eddies mix the fuel as they mix the air's heat (docs/flame.md)
+            self._disperse(dt)
         # x += dt v (reflected at the floor), age += dt
         drift(self.positions, self.velocities, self.age, dt, 0.0 if self.floor is None else float(self.floor),
               self.floor is not None)
         self._remove(air_temperature)
+
+    def _disperse(self, dt: float) -> None:
+        """The random walk of the air's unresolved eddies (kernels/flame_step.disperse) with its heat
+        diffusivity kappa + nu_t / Pr_t."""
+        air = self.air
+        if self._diffusivity is None or self._diffusivity.shape != air.temperature.shape:
+            self._diffusivity = np.empty(air.temperature.shape)
+        air.heat_diffusivity(self._diffusivity)
+        o = air.origin
+        disperse(self.positions, self.ids, self._diffusivity, self.seed ^ DISPERSION_STREAM, self.substep_index,
+                 dt, float(o[0]), float(o[1]), float(o[2]), float(air.dx), self.dimension)
+
+    def _limit_by_oxygen(self, burnt, dt: float) -> None:
+        """Cap ``burnt`` (in place) by the oxygen of the air's cells (kernels/flame_reaction.limit_by_oxygen),
+        which loses it: over dt a cell gives at most 1 - exp(-dt / tau_mix) of its oxygen."""
+        air = self.air
+        if self._oxygen_work is None or self._oxygen_work.shape != air.temperature.shape:
+            self._oxygen_work = np.empty(air.temperature.shape)
+        share = -math.expm1(-dt / self.mixing_time) if self.mixing_time > 0.0 else 1.0
+        o = air.origin
+        self._stats["oxygen_limited_share"] = 1.0 - limit_by_oxygen(
+            self.positions, self.mass, burnt, self.fuel, self.temperature, self.flame, self.heating_per_fuel,
+            air.burnt_air, air.temperature, float(o[0]), float(o[1]), float(o[2]), float(air.dx),
+            float(air.air_density) * float(air.dx) ** self.dimension, self.ambient_temperature,
+            air.density_model == "low_mach", self.oxygen_per_fuel, AIR_OXYGEN_MASS_FRACTION, share,
+            self._oxygen_work)
 
     def _sort(self, order) -> None:
         """Permute every particle array into ``order`` (new arrays: the old ones may be shared by callers)."""
@@ -557,7 +624,7 @@ class FlameSolver:
         state.update(time=self.time, next_id=self.next_id, max_acceleration=self._max_acceleration,
                      heat_emitted=self.heat_emitted, heat_released=self.heat_released,
                      heat_radiated=self.heat_radiated, heat_to_fuel=self.heat_to_fuel, heat_to_grid=self.heat_to_grid,
-                     heat_lost=self.heat_lost,
+                     heat_lost=self.heat_lost, substep_index=self.substep_index,
                      momentum_to_grid=self.momentum_to_grid.copy())
         return state
 
@@ -571,6 +638,7 @@ class FlameSolver:
         for name in ("heat_emitted", "heat_released", "heat_radiated", "heat_to_fuel", "heat_to_grid", "heat_lost"):
             setattr(self, name, float(state.get(name, 0.0)))
         self.momentum_to_grid = np.array(state["momentum_to_grid"], dtype=np.float64)
+        self.substep_index = int(state.get("substep_index", 0))
         self._blocks = {}
 
     @staticmethod

@@ -113,6 +113,22 @@ def _volume_patch(source: FuelSource, dimension: int):
     return ("block", (lo, hi), sx if dimension == 2 else sx * sz)
 
 
+def footprint(source: FuelSource, dimension: int) -> float:
+    """The horizontal area (m^2; 2D: width, m) ``source`` covers: a disk's, cylinder's or sphere's pi r^2 (2r), a
+    box's x z (x)."""
+    if source.shape == "box":
+        return float(source.size[0]) * (1.0 if dimension == 2 else float(source.size[2]))
+    r = float(source.radius)
+    return 2.0 * r if dimension == 2 else math.pi * r * r
+
+
+def bed_diameter(sources, dimension: int) -> float:
+    """The fuel bed's diameter D (m): of the disk as large as all the sources' footprints together (3D:
+    sqrt(4 A / pi)), in 2D their total width."""
+    area = sum(footprint(source, dimension) for source in sources)
+    return area if dimension == 2 else math.sqrt(4.0 * area / math.pi)
+
+
 def surface_area(source: FuelSource, dimension: int) -> float:
     """Emitting area (m^2; 2D: length, m) of ``source``."""
     return float(sum(p[2] for p in _patches(source, dimension)))

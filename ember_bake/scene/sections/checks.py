@@ -14,6 +14,20 @@ def run(scene) -> list:
                     f"{[round(v, 6) for v in lower[:scene.dimension]]}.."
                     f"{[round(v, 6) for v in upper[:scene.dimension]]} m"))
                 break
+    flame = scene.flame
+    if flame.model == "sph" and flame.get("reaction") == "oxygen_limited":
+        # the oxygen is the air grid's (its burnt fraction), met in the cells the gas burns in
+        if scene.air.model != "grid":
+            problems.append(Problem("flame.reaction", f"'oxygen_limited' takes its oxygen from the air grid, but "
+                                                      f"air.model is {scene.air.model!r}; use air.model: grid or "
+                                                      "flame.reaction: premixed"))
+        if flame.get("heat_transfer") != "direct":
+            problems.append(Problem("flame.reaction", f"'oxygen_limited' burns the fuel in the air's cells, but "
+                                                      f"flame.heat_transfer is {flame.get('heat_transfer')!r}; "
+                                                      "use heat_transfer: direct or flame.reaction: premixed"))
+    if flame.model == "sph" and flame.get("dispersion") and scene.air.model != "grid":
+        problems.append(Problem("flame.dispersion", f"the gas walks with the air grid's eddies, but air.model is "
+                                                    f"{scene.air.model!r}; use air.model: grid or dispersion: false"))
     # Ember birth times are scene times: nothing can be born before the simulation starts (the pre-roll's start).
     earliest = 0.0 - scene.preroll_time  # not -0.0 in the message
     birth = scene.embers.birth

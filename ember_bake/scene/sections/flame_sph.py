@@ -28,6 +28,16 @@ FLAME_SPH_KEYS = [
         doc="Heat released per kg of fuel (wood volatiles ~15 MJ/kg); fuel mass flow = Q / this."),
     Key("stoichiometric_ratio", float, 5.7, min=0.0,
         doc="kg of air per kg of fuel in the premixed gas; the fuel mass fraction at emission is 1/(1+this)."),
+    Key("reaction", str, "premixed", choices={
+        "premixed": "the gas carries its own air (Yoshida & Fujishiro's assumption): it burns where it is",
+        "oxygen_limited": "non-premixed: the gas's fuel burns only as fast as the air around it brings oxygen "
+                          "(FDS's eddy dissipation), the air grid carrying its burnt fraction"},
+        doc="How the fuel meets its oxygen (docs/flame.md, Reaction); `oxygen_limited` needs `air.model: grid` "
+            "and `heat_transfer: direct`."),
+    Key("dispersion", bool, False,
+        doc="The air's unresolved eddies carry the gas particles on a random walk with the air's own heat "
+            "diffusivity (kappa + nu_t / Pr_t), so the fuel mixes as the heat does (docs/flame.md, Dispersion); "
+            "needs `air.model: grid`."),
     Key("ignition_temperature", float, 600.0, unit="K", min=0.0, exclusive_min=True,
         doc="Fuel reacts only at or above this temperature."),
     Key("emission_temperature", float, None, unit="K", min=0.0, exclusive_min=True, nullable=True,
@@ -38,6 +48,11 @@ FLAME_SPH_KEYS = [
         doc="C of the mixing time C sqrt(D*/g) that limits the burning rate (D*: the fire's characteristic "
             "diameter from its total Q); 0: chemistry alone. 1.0 puts the shipped 3D campfire's mean (50 % "
             "intermittency) flame height on Heskestad's (docs/flame.md)."),
+    Key("mixing_length", str, "fire", choices={
+        "fire": "D*, the fire's characteristic diameter from its total heat release rate",
+        "bed": "the fuel bed's diameter (of a disk as large as the sources' footprints): the engulfing eddies of "
+               "a fire's base scale with it, whatever Q"},
+        doc="The length L of the mixing time C sqrt(L/g) (docs/flame.md, Reaction)."),
     Key("activation_temperature", float, 1000.0, unit="K", min=0.0,
         doc="Arrhenius activation temperature T_a."),
     # coupling with the air
