@@ -110,7 +110,8 @@ def deposit_heat(*, air, positions, energy, dimension: int) -> None:
                   float(o[1]), float(o[2]), float(air.dx), air.temperature)
 
 
-def splat_fields(*, air, positions, volume, flame, fuel, smoothing_length: float, dimension: int) -> dict:
+def splat_fields(*, air, positions, volume, flame, fuel, smoothing_length: float, dimension: int,
+                 flame_scale: float = 1.0) -> dict:
     """Cell-centred ``flame`` (0..1) and ``fuel`` (mass fraction) fields (nx, ny, nz) for the volumes.
 
     Each particle's volume V = m / rho (m^d) is spread with the SPH kernel of the flame's ``smoothing_length``
@@ -118,18 +119,20 @@ def splat_fields(*, air, positions, volume, flame, fuel, smoothing_length: float
     particle quantity f weighted by the fraction of the cell the particles fill (so a cell inside burning gas
     reads its flame intensity, an empty cell 0). The spread is the particles' own resolution, not the air's
     cell: the field, and the flame height read from it, do not change when the air grid is refined
-    (docs/flame.md, "The flame grid").
+    (docs/flame.md, "The flame grid"). ``flame_scale`` (1: the particle's own): how many times its own volume a
+    particle's flame fills (``solvers/flame.visible_flame_scale``), the ``flame`` spread with that volume and the
+    smoothing length ``h flame_scale^(1/d)``.
     """
     shape = air.temperature.shape
     cell = float(air.dx) ** dimension
     out = {}
     o = air.origin
-    for name, values in (("flame", flame), ("fuel", fuel)):
+    for name, values, scale in (("flame", flame, float(flame_scale)), ("fuel", fuel, 1.0)):
         field = np.zeros(shape)
         if positions.shape[0]:
-            smooth_cells(np.ascontiguousarray(positions), np.ascontiguousarray(volume * values) / cell,
-                         float(smoothing_length), int(dimension), float(o[0]), float(o[1]), float(o[2]),
-                         float(air.dx), field)
+            smooth_cells(np.ascontiguousarray(positions), np.ascontiguousarray(scale * volume * values) / cell,
+                         float(smoothing_length) * scale ** (1.0 / dimension), int(dimension), float(o[0]),
+                         float(o[1]), float(o[2]), float(air.dx), field)
         np.clip(field, 0.0, 1.0, out=field)
         out[name] = field
     return out

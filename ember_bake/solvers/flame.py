@@ -56,6 +56,13 @@ REACTIONS = ("premixed", "oxygen_limited")
 MIXING_LENGTHS = ("fire", "bed")
 
 
+def visible_flame_scale(reaction: str, stoichiometric_ratio: float) -> float:
+    """How many times a particle's own volume its visible flame fills: 1 for the premixed gas (it is the burning
+    mixture); 1 + s for the non-premixed volatiles (``reaction: oxygen_limited``), which burn with s times their
+    mass of air: the flame is that mixture, the premixed particle's volume (docs/flame.md, "The flame grid")."""
+    return 1.0 + float(stoichiometric_ratio) if reaction == "oxygen_limited" else 1.0
+
+
 class FlameSolver:
     """SPH burning gas. Every argument is keyword-only and SI; ``docs/flame.md`` states the equations.
 
@@ -616,7 +623,8 @@ class FlameSolver:
         volume = self.mass / np.maximum(self.density, 1e-12)
         fields = coupling.splat_fields(air=self.air, positions=self.positions, volume=volume, flame=self.flame,
                                        fuel=self.fuel, smoothing_length=self.smoothing_length,
-                                       dimension=self.dimension)
+                                       dimension=self.dimension,
+                                       flame_scale=visible_flame_scale(self.reaction, self.stoichiometric_ratio))
         return {n: fields[n] for n in wanted}
 
     def state(self) -> dict:

@@ -113,13 +113,17 @@ def measure_centreline(bake_dir, scene, records, heights, *, since: float) -> di
     samples, fluxes, added, spans, presence, layer_heights = [], [], 0.0, 0.0, [], None
     grid_presence, grid_layer_heights = [], None
     # an SPH flame's own point cache (validate_plume asks for it): the flame height from its particles
-    particles, smoothing_length = None, 0.0
+    particles, smoothing_length, flame_scale = None, 0.0, 1.0
     points_path = Path(bake_dir) / str(getattr(scene.flame, "points_file", ""))
     if scene.flame.model == "sph" and getattr(scene.flame, "write_points", False) and points_path.is_file():
         from ember_bake.io.points import open_archive
+        from ember_bake.solvers.flame import visible_flame_scale
 
         particles = open_archive(points_path)
-        smoothing_length = float(scene.flame.smoothing_ratio) * float(scene.flame.particle_spacing)
+        # the flame the bake's `flame` grid shows: each particle's burning mixture (solvers/coupling.splat_fields)
+        flame_scale = visible_flame_scale(scene.flame.reaction, scene.flame.stoichiometric_ratio)
+        smoothing_length = (float(scene.flame.smoothing_ratio) * float(scene.flame.particle_spacing)
+                            * flame_scale ** (1.0 / scene.dimension))
     previous_time = None
     for record in sorted(records, key=lambda r: r["frame"]):
         time_s = float(record["time"])
@@ -137,7 +141,8 @@ def measure_centreline(bake_dir, scene, records, heights, *, since: float) -> di
             if particles is not None:  # the SPH flame itself: its particles' interpolant, sampled finer
                 points = particles.read_frame(int(record["frame"]), sim_axes=True)
                 present, layer_heights = metrics.particle_flame_presence(
-                    points["P"], points["widths"].astype(np.float64) ** scene.dimension, points["flame_intensity"],
+                    points["P"], flame_scale * points["widths"].astype(np.float64) ** scene.dimension,
+                    points["flame_intensity"],
                     smoothing_length=smoothing_length, dimension=scene.dimension, origin=scene.grid.origin,
                     height=scene.domain.size[1], threshold=VISIBLE_FLAME)
                 presence.append(present)

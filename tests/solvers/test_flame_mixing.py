@@ -206,3 +206,26 @@ def test_a_mixing_fire_resumes_bit_for_bit():
         np.testing.assert_array_equal(np.asarray(c.state()[name]), np.asarray(value), err_msg=name)
     for name in ("temperature", "burnt_air", "u"):
         np.testing.assert_array_equal(getattr(air_c, name), getattr(air_a, name), err_msg=name)
+
+
+def test_a_non_premixed_particles_flame_is_its_burning_mixture():
+    """The `flame` grid spreads a volatiles particle as the mixture it burns in: 1 + s times its volume, with the
+    smoothing length of that volume (docs/flame.md, the flame grid); its fuel stays its own."""
+    from ember_bake.solvers import coupling
+    from ember_bake.solvers.air_interface import GridAir
+    from ember_bake.solvers.flame import visible_flame_scale
+
+    assert visible_flame_scale("premixed", 5.7) == 1.0
+    scale = visible_flame_scale("oxygen_limited", 5.7)
+    assert scale == pytest.approx(6.7)
+    air = GridAir.at_rest((40, 40, 40), 0.01, (-0.2, -0.2, -0.2), 300.0)
+    one = dict(air=air, positions=np.zeros((1, 3)), volume=np.array([1e-7]), flame=np.array([0.5]),
+               fuel=np.array([1.0]), smoothing_length=0.02, dimension=3)
+    own, mixture = coupling.splat_fields(**one), coupling.splat_fields(**one, flame_scale=scale)
+    cell = 0.01 ** 3
+    assert float(own["flame"].sum()) * cell == pytest.approx(0.5e-7, rel=1e-9)
+    assert float(mixture["flame"].sum()) * cell == pytest.approx(scale * 0.5e-7, rel=1e-9)
+    np.testing.assert_array_equal(mixture["fuel"], own["fuel"])
+    _, _, z = np.meshgrid(*(np.arange(40) * 0.01 - 0.195,) * 3, indexing="ij")
+    width = [math.sqrt(float((f["flame"] * z ** 2).sum() / f["flame"].sum())) for f in (own, mixture)]
+    assert width[1] / width[0] == pytest.approx(scale ** (1 / 3), rel=0.05)  # h (1 + s)^(1/3)
