@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ember_bake.scene.curves import peak
+from ember_bake.scene.sections.flame_sph import emitted_fuel_fraction
 
 GRID_BYTES_PER_CELL = 256
 EMBER_BYTES = 400
@@ -94,7 +95,7 @@ def estimate(scene, last_frame: int | None = None) -> MemoryEstimate:
         density = flame.gas_density * (scene.domain.ambient_temperature / max(emission_t, 1.0)
                                        if flame.thermal_expansion else 1.0)
         particle_mass = density * flame.particle_spacing ** scene.dimension  # kg (per m of depth in 2D)
-        fuel_fraction = 1.0 / (1.0 + flame.stoichiometric_ratio)
+        fuel_fraction = emitted_fuel_fraction(flame.reaction, flame.stoichiometric_ratio)
         per_second = heat / flame.heat_of_combustion / fuel_fraction / particle_mass
         particles = _cap(per_second * min(duration, flame.max_age) * 1.1 + 100.0, 2 ** 62)
     return MemoryEstimate(grid_cells=int(cells), embers=int(embers), flame_particles=int(particles))

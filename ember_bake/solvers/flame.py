@@ -11,14 +11,14 @@ One substep of length dt (``step(dt)`` cuts dt into substeps no longer than :met
 1. sort the particles by cell (counting sort) and sample the air at them;
 2. SPH density, pressure p = c_s^2 max(rho - rho_rest(T), 0), pair forces and heat diffusion;
 3. buoyancy a_y += b g (T - T_air) / T; kick v += dt a, T += dt dT/dt;
-4. reaction (exact exponential fuel decay), heat into the particle;
+4. reaction (exact exponential fuel decay), heat into the particle; ``reaction: oxygen_limited`` caps it by
+   the air cells' oxygen;
 5. drag / heat exchange with the air (implicit relaxations), their impulse and heat written into the grid;
-6. drift x += dt v (reflected at the floor); age += dt; remove burnt-and-cooled, too old or escaped particles
-   (their sensible heat goes into the grid);
-7. emit the particles born in [t, t + dt), each advanced from its birth time along its emission velocity.
-
-Emission is drawn per block of ``EMISSION_BLOCK`` seconds of continuous time from
-``SeedSequence([seed, FLAME_STREAM, block])``: the same particles are born whatever the steps are.
+6. with ``dispersion``, the random walk of the air's unresolved eddies; drift x += dt v (reflected at the
+   floor); age += dt; remove burnt-and-cooled, too old or escaped particles (their sensible heat goes into the
+   grid);
+7. emit the particles born in [t, t + dt), each advanced from its birth time along its emission velocity
+   (``solvers/flame_emission.py``).
 """
 from __future__ import annotations
 
@@ -35,22 +35,20 @@ from ember_bake.kernels.neighbours import build_cell_grid
 from ember_bake.kernels.sph import PARALLEL_MIN, SUPPORT, pressure_from_density, sph_density, sph_forces
 from ember_bake.kernels.threads import threads_for
 from ember_bake.scene.curves import is_curve, peak, value_at
+from ember_bake.scene.sections.flame_sph import emitted_fuel_fraction
 from ember_bake.solvers import coupling
 from ember_bake.solvers.air_interface import check_air
+from ember_bake.solvers.flame_emission import PARTICLE_ARRAYS, FlameEmission
 from ember_bake.solvers.flame_sources import (
     FuelSource,
     bed_diameter,
     characteristic_diameter,
-    sample_surface,
     surface_area,
 )
 
-FLAME_STREAM = 0x464C414D  # "FLAM": the flame's random stream
 DISPERSION_STREAM = 0x44495350  # "DISP": xor-ed into the seed of the particles' random walk
-EMISSION_BLOCK = 0.05  # s of continuous time per emission draw
 SEARCH_REACH = 2  # neighbour cells of half the support radius (kernels/neighbours.py)
 
-PARTICLE_ARRAYS = ("positions", "velocities", "mass", "temperature", "fuel", "age", "ids", "flame", "density")
 HEAT_TRANSFERS = ("direct", "exchange")
 REACTIONS = ("premixed", "oxygen_limited")
 MIXING_LENGTHS = ("fire", "bed")
@@ -63,7 +61,7 @@ def visible_flame_scale(reaction: str, stoichiometric_ratio: float) -> float:
     return 1.0 + float(stoichiometric_ratio) if reaction == "oxygen_limited" else 1.0
 
 
-class FlameSolver:
+class FlameSolver(FlameEmission):
     """SPH burning gas. Every argument is keyword-only and SI; ``docs/flame.md`` states the equations.
 
     ``air``: the grid it exchanges with (the minimal interface of ``solvers/coupling.py``), or None for still
@@ -163,7 +161,7 @@ class FlameSolver:
 
         # derived constants (docs/flame.md, "Emission" and "Reaction")
         # Y0: premixed stoichiometric; oxygen_limited: the gas is the wood's volatiles alone, its air the grid's
-        self.initial_fuel = 1.0 if self._oxygen_limited else 1.0 / (1.0 + self.stoichiometric_ratio)
+        self.initial_fuel = emitted_fuel_fraction(self.reaction, self.stoichiometric_ratio)
         self.emission_temperature = float(emission_temperature if emission_temperature is not None
                                           else self.ignition_temperature)
         self.emission_density = self.rest_density(self.emission_temperature)
@@ -515,93 +513,6 @@ class FlameSolver:
         for name in PARTICLE_ARRAYS:
             setattr(self, name, getattr(self, name)[keep])
         self._stats["removed"] += int(gone.sum())
-
-    # --------------------------------------------------------------------------------------------------- emission
-    def _block(self, block: int):
-        """Births of one emission block: birth times (s), positions (m), velocities (m/s), both (n, 3)."""
-        cached = self._blocks.get(block)
-        if cached is not None:
-            return cached
-        rng = np.random.default_rng(np.random.SeedSequence([self.seed, FLAME_STREAM, block]))
-        times, points, velocities = [], [], []
-        for source, rate, speed in zip(self.sources, self._rates, self._speeds):
-            if is_curve(source.heat_release_rate):
-                block_times, block_speeds = self._keyed_births(source.heat_release_rate, rate, speed, block, rng)
-                if block_times.size == 0:
-                    continue
-                times.append(block_times)
-                p, nrm = sample_surface(source, block_times.size, rng, self.dimension)
-                points.append(p)
-                velocities.append(nrm * block_speeds[:, None])
-                continue
-            count = (int(math.floor(rate * (block + 1) * EMISSION_BLOCK))
-                     - int(math.floor(rate * block * EMISSION_BLOCK)))
-            if count <= 0:
-                continue
-            # stratified birth times: one per 1/count of the block, jittered
-            times.append((block + (np.arange(count) + rng.random(count)) / count) * EMISSION_BLOCK)
-            p, nrm = sample_surface(source, count, rng, self.dimension)
-            points.append(p)
-            velocities.append(nrm * speed)
-        if times:
-            births = (np.concatenate(times), np.concatenate(points), np.concatenate(velocities))
-        else:
-            births = (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)))
-        for old in [b for b in self._blocks if b < block - 1]:
-            del self._blocks[old]
-        self._blocks[block] = births
-        return births
-
-    def _keyed_births(self, curve, per_joule, speed_per_watt, block, rng):
-        """Birth times (solver time, s) and emission speeds (m/s) of a keyed source in emission block ``block``:
-        the count follows the particles its energy makes since the clock's start, N(t) = per_joule integral Q,
-        so every block emits floor(N(end)) - floor(N(start)) and none is lost between blocks; the k-th particle
-        is born where N reaches k + a jitter (stratified in N as a constant source's are in time)."""
-        offset = self.scene_time_offset
-        start, end = block * EMISSION_BLOCK, (block + 1) * EMISSION_BLOCK
-        before = per_joule * curve.integral(offset, start + offset)
-        within = per_joule * curve.integral(start + offset, end + offset)
-        first, last = int(math.floor(before)), int(math.floor(before + within))
-        count = last - first
-        if count <= 0 or within <= 0.0:
-            return np.zeros(0), np.zeros(0)
-        amounts = np.clip(first + np.arange(count) + rng.random(count) - before, 0.0, within)
-        scene_times = curve.inverse_integral(start + offset, end + offset, np.sort(amounts) / per_joule)
-        power = curve._evaluate(scene_times)[:, 0]
-        return scene_times - offset, speed_per_watt * np.maximum(power, 0.0)
-
-    def _emit(self, t0: float, t1: float) -> None:
-        if not self.sources:
-            return
-        first = int(math.floor(t0 / EMISSION_BLOCK))
-        last = int(math.floor(t1 / EMISSION_BLOCK))
-        new_t, new_p, new_v = [], [], []
-        for block in range(first, last + 1):
-            times, points, velocities = self._block(block)
-            sel = (times >= t0) & (times < t1)
-            if sel.any():
-                new_t.append(times[sel])
-                new_p.append(points[sel])
-                new_v.append(velocities[sel])
-        if not new_t:
-            return
-        birth = np.concatenate(new_t)
-        velocities = np.concatenate(new_v)
-        age = t1 - birth
-        positions = np.concatenate(new_p) + velocities * age[:, None]
-        k = birth.size
-        ids = np.arange(self.next_id, self.next_id + k, dtype=np.uint64)
-        self.next_id += k
-        temperature = np.full(k, self.emission_temperature)
-        mass = np.full(k, self.particle_mass)
-        if not self._direct:
-            self.heat_emitted += float(np.sum(mass * self.specific_heat * (temperature - self.ambient_temperature)))
-        add = dict(positions=positions, velocities=velocities, mass=mass, temperature=temperature,
-                   fuel=np.full(k, self._birth_fuel), age=age, ids=ids, flame=np.zeros(k),
-                   density=np.full(k, self.emission_density))
-        for name in PARTICLE_ARRAYS:
-            setattr(self, name, np.concatenate([getattr(self, name), add[name]]))
-        self._stats["emitted"] += k
 
     # ----------------------------------------------------------------------------------------- outputs and state
     def points(self) -> dict:

@@ -11,7 +11,8 @@ from ember_bake.kernels.flame_reaction import react
 from ember_bake.scene.schema import Context, resolve_section
 from ember_bake.scene.sections.flame import FLAME
 from ember_bake.solvers.air_interface import GridAir
-from ember_bake.solvers.flame import EMISSION_BLOCK, FlameSolver
+from ember_bake.solvers.flame import FlameSolver
+from ember_bake.solvers.flame_emission import EMISSION_BLOCK
 from ember_bake.solvers.flame_sources import FuelSource, sample_surface, surface_area
 
 

@@ -5,6 +5,13 @@ flame (wood volatiles, premixed at the stoichiometric ratio as Yoshida & Fujishi
 """
 from ember_bake.scene.schema import Key, PerDimension
 
+
+def emitted_fuel_fraction(reaction: str, stoichiometric_ratio: float) -> float:
+    """Y0, the fuel mass fraction of the gas the sources emit (docs/flame.md, Particles): the premixed gas
+    1 / (1 + s), the non-premixed volatiles (``reaction: oxygen_limited``) 1."""
+    return 1.0 if reaction == "oxygen_limited" else 1.0 / (1.0 + float(stoichiometric_ratio))
+
+
 FLAME_SPH_KEYS = [
     # particles and the SPH gas
     Key("particle_spacing", float, PerDimension(0.01, 0.02), unit="m", min=0.0, exclusive_min=True,
