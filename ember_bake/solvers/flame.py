@@ -190,12 +190,14 @@ class FlameSolver(FlameEmission):
         if mixing_length not in MIXING_LENGTHS:
             raise SceneError(f"flame.mixing_length must be one of {', '.join(MIXING_LENGTHS)}, not {mixing_length!r}")
         self.mixing_length = mixing_length
-        self.fire_diameter = characteristic_diameter(sum(max(peak(s.heat_release_rate), 0.0) for s in self.sources),
-                                                     self.dimension, self.ambient_temperature)
         if mixing_length == "bed":
-            self.fire_diameter = bed_diameter(self.sources, self.dimension)
+            self.mixing_scale = bed_diameter(self.sources, self.dimension)  # L (m) of tau_mix = C sqrt(L / g)
             self._keyed = False  # nothing of tau_mix follows Q
-        self.mixing_time = self.mixing_time_factor * math.sqrt(self.fire_diameter / GRAVITY)
+        else:
+            self.mixing_scale = characteristic_diameter(sum(max(peak(s.heat_release_rate), 0.0)
+                                                            for s in self.sources),
+                                                        self.dimension, self.ambient_temperature)
+        self.mixing_time = self.mixing_time_factor * math.sqrt(self.mixing_scale / GRAVITY)
         k_ad = self.pre_exponential * math.exp(-self.activation_temperature / self.adiabatic_temperature)
         self.reference_rate = self.initial_fuel * k_ad / (1.0 + k_ad * self.mixing_time)
         self._rates = []  # particles per second per source (a keyed source: per second per W, times Q(t))

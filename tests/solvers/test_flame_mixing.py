@@ -229,3 +229,25 @@ def test_a_non_premixed_particles_flame_is_its_burning_mixture():
     _, _, z = np.meshgrid(*(np.arange(40) * 0.01 - 0.195,) * 3, indexing="ij")
     width = [math.sqrt(float((f["flame"] * z ** 2).sum() / f["flame"].sum())) for f in (own, mixture)]
     assert width[1] / width[0] == pytest.approx(scale ** (1 / 3), rel=0.05)  # h (1 + s)^(1/3)
+
+
+def test_the_beds_mixing_time_is_set_by_its_footprint_not_by_q():
+    """``mixing_length: bed``: tau_mix = C sqrt(D / g) with D the diameter of a disk as large as the sources'
+    footprints (docs/flame.md, the mixing length), whatever their heat release rate; ``fire``: D* from Q."""
+    from ember_bake.constants import GRAVITY
+    from ember_bake.solvers.flame_sources import characteristic_diameter
+
+    pile = FuelSource(shape="cylinder", center=(0.0, 0.0, 0.0), radius=0.25, height=0.15, heat_release_rate=50e3)
+    bed = FlameSolver(dimension=3, sources=[pile], mixing_length="bed", mixing_time_factor=0.55)
+    assert bed.mixing_time == pytest.approx(0.55 * math.sqrt(0.5 / GRAVITY), rel=1e-12)
+    hotter = FuelSource(shape="cylinder", center=(0.0, 0.0, 0.0), radius=0.25, height=0.15, heat_release_rate=150e3)
+    assert FlameSolver(dimension=3, sources=[hotter], mixing_length="bed",
+                       mixing_time_factor=0.55).mixing_time == bed.mixing_time
+    fire = FlameSolver(dimension=3, sources=[hotter], mixing_time_factor=0.55)
+    assert fire.mixing_time == pytest.approx(0.55 * math.sqrt(characteristic_diameter(150e3, 3) / GRAVITY))
+    logs = [FuelSource(shape="box", center=(x, 0.05, 0.0), size=(0.2, 0.1, 0.6), heat_release_rate=20e3)
+            for x in (-0.2, 0.2)]
+    two = FlameSolver(dimension=3, sources=logs, mixing_length="bed", mixing_time_factor=1.0)
+    assert two.mixing_time == pytest.approx(math.sqrt(math.sqrt(4 * 0.24 / math.pi) / GRAVITY), rel=1e-12)
+    line = FlameSolver(dimension=2, sources=logs, mixing_length="bed", mixing_time_factor=1.0)
+    assert line.mixing_time == pytest.approx(math.sqrt(0.4 / GRAVITY), rel=1e-12)  # 2D: the widths, 0.2 + 0.2 m
