@@ -1,5 +1,4 @@
-# A 3D campfire: a 50 kW, 0.5 m pile burning as an SPH flame (the paper's particles, burning non-premixed), heating a
-# variable-density 3D air grid; embers with the paper's model (its drag,
+# A 3D campfire: a 50 kW, 0.5 m pile burning as the paper's SPH flame, heating a variable-density 3D air grid; embers with the paper's model (its drag,
 # density and cooling, extinguished below 1000 K in flight), with a campfire's births and landings as extensions
 # (docs/embers.md, "A campfire's embers"): sparks of a lognormal size (median 2 mm), launched in a cone, carried by
 # the unresolved turbulence, landing on the ground where they stay and fade out at 750 K.
@@ -27,27 +26,16 @@ air:
   density_model: low_mach
   boundaries: {x_min: open, x_max: open, y_min: wall, y_max: open, z_min: open, z_max: open}
 flame:
-  # The paper's flame: SPH particles of burning gas (docs/flame.md) given off by the pile, heating and pushing the
+  # The paper's flame: SPH particles of burning gas (docs/flame.md) emitted from the pile, heating and pushing the
   # air. `model: none` is the cheap option: the pile heats the air directly (docs/air.md).
   model: sph
-  # Non-premixed (docs/flame.md, Reaction): the pile gives off its volatiles, which burn only as the air's oxygen
-  # reaches them, so the flame is as long as the entrained air makes it. `premixed` is the paper's gas, which
-  # carries its own air and burns where it is born (a 50 kW flame 1.2x, a 150 kW one 1.33x Heskestad's height).
-  reaction: oxygen_limited
-  # The unresolved eddies mix the fuel as they mix the air's heat (a random walk with kappa + nu_t / Pr_t).
-  dispersion: true
-  # The mixing time C sqrt(D/g) of the pile's 0.5 m (the eddies that engulf air into a fire's base scale with
-  # its bed); C = 0.55 set once, on this 50 kW fire's mean flame height (docs/validation.md)
-  mixing_length: bed
-  mixing_time_factor: 0.55
-  particle_spacing: 0.03     # m: each particle is 0.03^3 m^3 of volatiles at 600 K (a quarter of an air cell)
+  particle_spacing: 0.03     # m: ~4 particles per air cell (dx 4.7 cm at production); 0.02 costs 2.3x as much
   # heat_transfer: direct (the default): what the gas burns heats the air cell it burns in (docs/flame.md)
   sources:
     - shape: cylinder
       center: [0.0, 0.0, 0.0]
       radius: 0.25
       height: 0.15
-      emission: volume       # a porous pile: the volatiles are born inside it and leave through its top
       heat_release_rate: 50 kW
       temperature: 1200      # used by `model: none` (its cap); the SPH gas leaves the pile at its ignition temperature
       flicker: 0.5           # `model: none`: where the bed burns moves about (kernels/source_flicker.py)
